@@ -1,0 +1,111 @@
+"""CSV and JSON files of the run folder and of profiles: reading with clear errors, atomic writing."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.cli import atomic_file
+from twin.errors import InputError
+from twin.profile import MotionProfile, from_samples
+
+
+_NAN_CELL = re.compile(r"(?<![^,\n])nan(?![^,\n])")
+
+
+def meta_path(csv_path: str | Path) -> Path:
+    """The JSON metadata file written beside a profile CSV."""
+    return Path(csv_path).with_suffix(".json")
+
+
+def format_columns(columns: dict[str, np.ndarray], fmt: str = "%.10g") -> str:
+    """CSV text (header line plus rows) of equal-length numeric columns."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    np.savetxt(buf, data, fmt=fmt, delimiter=",")
+    text = buf.getvalue()
+    if np.isnan(data).any():  # what a run lacks is left empty, not "nan"
+        text = _NAN_CELL.sub("", text)
+    return text
+
+
+def write_columns(path: str | Path, columns: dict[str, np.ndarray], fmt: str = "%.10g") -> None:
+    text = format_columns(columns, fmt)
+    with atomic_file(path) as f:
+        f.write(text)
+
+
+def write_json(path: str | Path, data: dict[str, Any]) -> None:
+    text = json.dumps(to_jsonable(data), indent=2, sort_keys=False) + "\n"
+    with atomic_file(path) as f:
+        f.write(text)
+
+
+def to_jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def write_profile(path: str | Path, profile: MotionProfile) -> None:
+    """The profile CSV (time_s,angle_rad,rate_rad_s,accel_rad_s2[,heave...]) and its .json metadata."""
+    write_columns(path, profile.columns(), fmt="%.12g")
+    write_json(meta_path(path), profile.meta)
+
+
+def read_columns(path: str | Path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Numeric columns by header name; every failure is one InputError line naming the file.
+
+    Extra columns are ignored, so a run folder's profile.csv is itself a valid input.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, expected a CSV file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    if not rows:
+        raise InputError(f"{path}: empty file, expected a header line with {','.join(required)}")
+    header = [h.strip() for h in rows[0]]
+    for name in required:
+        if name not in header:
+            raise InputError(f"{path}: missing column '{name}' (header has: {','.join(header)})")
+    out: dict[str, np.ndarray] = {}
+    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    for name in required:
+        j = header.index(name)
+        values = np.empty(len(body))
+        for i, row in enumerate(body):
+            try:
+                values[i] = float(row[j])
+            except (ValueError, IndexError):
+                cell = row[j] if j < len(row) else ""
+                raise InputError(f"{path}: line {i + 2}: column '{name}' is not a number: {cell!r}") from None
+        out[name] = values
+    return out
+
+
+def read_user_profile(path: str | Path) -> MotionProfile:
+    """A user's time_s,angle_rad CSV (any sample rate) resampled to the 10 ms table."""
+    cols = read_columns(path, ("time_s", "angle_rad"))
+    return from_samples(cols["time_s"], cols["angle_rad"], source=str(path))

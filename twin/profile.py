@@ -1,0 +1,293 @@
+"""Motion profiles: the 10 ms lookup table that the sequence controller tracks.
+
+A profile is the rotor's reference angle, rate and angular acceleration on a
+grid of TABLE_STEP_S (paper section V: "Each lookup table step is arranged at
+a 10 ms interval"). It comes from the ship model under regular or irregular
+waves (section IV), or from a user's CSV of time_s, angle_rad (e.g. real ship
+data) resampled to the grid.
+
+The ship model is linear and its input a sum of sinusoids, so the response
+from rest is integrated exactly: x(t) = x_p(t) + e^{At} (x(0) - x_p(0)), with
+the particular (steady-state) part x_p = Re(sum (j w_k I - A)^-1 B u_k e^{j w_k t})
+and the homogeneous part through A's eigen-decomposition. The tests hold this
+to a tight-tolerance solve_ivp solution.
+
+Run as a command: python -m twin.profile --help
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from twin import ship, waves
+from twin.errors import InputError
+
+TABLE_STEP_S = 0.01  # paper section V: the lookup table steps every 10 ms
+MAX_RATE_RAD_S = 15.0  # paper section V: the gain table covers 0.05-15 rad/s
+PROFILE_KINDS = ("regular", "irregular")
+
+
+@dataclass(frozen=True)
+class MotionProfile:
+    """The lookup table: rotor reference on a TABLE_STEP_S grid starting at 0.
+
+    heave_* are the ship's heave that came with the angle (None for a user profile).
+    meta records where the profile came from and every parameter used.
+    """
+
+    time_s: np.ndarray
+    angle_rad: np.ndarray
+    rate_rad_s: np.ndarray
+    accel_rad_s2: np.ndarray
+    heave_m: np.ndarray | None = None
+    heave_rate_m_s: np.ndarray | None = None
+    heave_accel_m_s2: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def step_s(self) -> float:
+        return TABLE_STEP_S
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The table's columns in CSV order, heave included when present."""
+        cols = {
+            "time_s": self.time_s,
+            "angle_rad": self.angle_rad,
+            "rate_rad_s": self.rate_rad_s,
+            "accel_rad_s2": self.accel_rad_s2,
+        }
+        if self.heave_m is not None:
+            cols.update(heave_m=self.heave_m, heave_rate_m_s=self.heave_rate_m_s, heave_accel_m_s2=self.heave_accel_m_s2)
+        return cols
+
+
+def table_times(duration_s: float) -> np.ndarray:
+    """The grid 0, 0.01, ..., duration (inclusive when duration is a multiple)."""
+    if not np.isfinite(duration_s) or duration_s <= 0:
+        raise InputError(f"duration must be a positive number of seconds, got {duration_s}")
+    n = int(np.floor(duration_s / TABLE_STEP_S + 1e-9)) + 1
+    if n < 2:
+        raise InputError(f"duration {duration_s} s is shorter than one table step ({TABLE_STEP_S} s)")
+    return np.arange(n) * TABLE_STEP_S
+
+
+def ship_response(
+    params: ship.ShipParams, excitation: waves.Excitation, time_s: np.ndarray, x0: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact state x(t) (N x 4) and its derivative x'(t) of eq. (4), from x(0) = x0 (rest)."""
+    a, b = ship.state_space(params)
+    t = np.asarray(time_s, dtype=float)
+    x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+    # Particular solution: one complex state phasor per input sinusoid.
+    u = np.stack([excitation.force_n, excitation.moment_n_m], axis=1)  # K x 2
+    xk = np.stack([np.linalg.solve(1j * w * np.eye(4) - a, b @ uk) for w, uk in zip(excitation.omega_rad_s, u)])
+    rot = np.exp(1j * np.multiply.outer(t, excitation.omega_rad_s))  # N x K
+    x_p = np.real(rot @ xk)
+    # Homogeneous part e^{At} c with c = x0 - x_p(0), via A = V diag(lam) V^-1.
+    lam, v = np.linalg.eig(a)
+    coeff = np.linalg.solve(v, x0 - x_p[0])
+    x_h = np.real((np.exp(np.multiply.outer(t, lam)) * coeff) @ v.T)
+    x = x_p + x_h
+    u_t = np.stack([excitation.force(t), excitation.moment(t)], axis=1)
+    xdot = x @ a.T + u_t @ b.T
+    return x, xdot
+
+
+def model_profile(
+    axis: str,
+    wave: str,
+    duration_s: float,
+    seed: int = 0,
+    ship_path: str | Path | None = None,
+    waves_path: str | Path | None = None,
+    spectrum: str | None = None,
+) -> MotionProfile:
+    """The ship model's response from rest as a lookup table (section IV).
+
+    axis: 'pitch' (eq. 1) or 'roll' (eq. 2). wave: 'regular' (eq. 14) or
+    'irregular' (eq. 15, phases from np.random.default_rng(seed)).
+    spectrum: overrides the waves file's irregular spectrum.
+    """
+    if wave not in PROFILE_KINDS:
+        raise InputError(f"unknown wave '{wave}': use regular or irregular")
+    params = ship.load_ship(axis, ship_path)
+    regular, irregular = waves.load_waves(waves_path)
+    if spectrum is not None:
+        irregular = dataclasses.replace(irregular, spectrum=spectrum)
+        waves.check_irregular(irregular, "--spectrum")
+    meta: dict[str, Any] = {"source": "ship-model", "axis": axis, "wave": wave, "ship": dataclasses.asdict(params)}
+    if wave == "regular":
+        excitation = waves.regular_excitation(regular)
+        meta["regular"] = dataclasses.asdict(regular)
+    else:
+        phases = waves.irregular_phases(irregular, np.random.default_rng(seed))
+        excitation = waves.irregular_excitation(irregular, regular, phases)
+        _, af, ap = waves.irregular_amplitudes(irregular, regular)
+        meta.update(
+            seed=seed,
+            irregular=dataclasses.asdict(irregular),
+            excitation_per_metre={"force_n_m": regular.force_amplitude_n, "moment_n_m_m": regular.moment_amplitude_n_m},
+            components={
+                "omega_rad_s": excitation.omega_rad_s.tolist(),
+                "force_amplitude_n": af.tolist(),
+                "moment_amplitude_n_m": ap.tolist(),
+                "phase_rad": np.asarray(phases).tolist(),
+            },
+        )
+    t = table_times(duration_s)
+    x, xdot = ship_response(params, excitation, t)
+    return MotionProfile(
+        time_s=t,
+        angle_rad=x[:, 2],
+        rate_rad_s=x[:, 3],
+        accel_rad_s2=xdot[:, 3],
+        heave_m=x[:, 0],
+        heave_rate_m_s=x[:, 1],
+        heave_accel_m_s2=xdot[:, 1],
+        meta=meta,
+    )
+
+
+def from_samples(time_s: np.ndarray, angle_rad: np.ndarray, source: str = "samples") -> MotionProfile:
+    """Resample a user's (time_s, angle_rad) series to the 10 ms table.
+
+    Time is shifted to start at 0 (the offset is kept in meta). A cubic spline
+    (not-a-knot) through the samples gives the angle and its first two
+    derivatives at the table points, so rate and acceleration are consistent
+    with the angle the controller tracks. Samples faster than 100 Hz are not
+    low-pass filtered first: smooth the data beforehand if it is noisy.
+    """
+    t = np.asarray(time_s, dtype=float)
+    y = np.asarray(angle_rad, dtype=float)
+    where = source
+    if t.ndim != 1 or t.shape != y.shape:
+        raise InputError(f"{where}: time_s and angle_rad must be columns of the same length")
+    if len(t) < 2:
+        raise InputError(f"{where}: need at least 2 samples, got {len(t)}")
+    for name, col in (("time_s", t), ("angle_rad", y)):
+        bad = np.flatnonzero(~np.isfinite(col))
+        if bad.size:
+            raise InputError(f"{where}: column {name} has a non-finite value at data row {bad[0] + 1}")
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        raise InputError(f"{where}: time_s is not strictly increasing at data row {bad[0] + 2} (t = {t[bad[0] + 1]} s)")
+    duration = t[-1] - t[0]
+    if duration < TABLE_STEP_S:
+        raise InputError(f"{where}: spans {duration:g} s, less than one table step ({TABLE_STEP_S} s)")
+    grid = table_times(duration)
+    spline = CubicSpline(t - t[0], y) if len(t) > 2 else None
+    if spline is None:  # two samples: a straight line
+        slope = (y[1] - y[0]) / duration
+        angle, rate, accel = y[0] + slope * grid, np.full_like(grid, slope), np.zeros_like(grid)
+    else:
+        angle, rate, accel = spline(grid), spline(grid, 1), spline(grid, 2)
+    meta = {"source": "user-csv", "file": source, "time_offset_s": float(t[0]), "samples": int(len(t))}
+    return MotionProfile(time_s=grid, angle_rad=angle, rate_rad_s=rate, accel_rad_s2=accel, meta=meta)
+
+
+def check_feasible(
+    profile: MotionProfile,
+    accel_limit_rad_s2: Callable[[np.ndarray], np.ndarray],
+    where: str = "profile",
+    max_rate_rad_s: float = MAX_RATE_RAD_S,
+) -> None:
+    """Refuse a profile the actuator cannot follow, naming the first offending time.
+
+    The rate bound is the top of the paper's gain table (15 rad/s); the
+    acceleration bound is what the motor can give at that speed
+    (`accel_limit_rad_s2(|rate|)`, e.g. twin.plant.max_accel_rad_s2).
+    """
+    rate = np.abs(profile.rate_rad_s)
+    i = int(np.argmax(rate > max_rate_rad_s))
+    if rate[i] > max_rate_rad_s:
+        raise InputError(
+            f"{where}: rate reaches {rate[i]:.3g} rad/s at t = {profile.time_s[i]:.2f} s, beyond the "
+            f"{max_rate_rad_s:g} rad/s that the controller's gain table covers (paper section V)"
+        )
+    limit = np.asarray(accel_limit_rad_s2(rate))
+    accel = np.abs(profile.accel_rad_s2)
+    over = accel > limit
+    if over.any():
+        i = int(np.argmax(over))
+        lim = float(np.broadcast_to(limit, accel.shape)[i])
+        raise InputError(
+            f"{where}: acceleration reaches {accel[i]:.4g} rad/s^2 at t = {profile.time_s[i]:.2f} s, beyond the "
+            f"{lim:.4g} rad/s^2 the motor can give at {rate[i]:.3g} rad/s"
+        )
+
+
+def motor_accel_limit(motor_path: str | Path | None = None) -> Callable[[np.ndarray], np.ndarray]:
+    """The motor's acceleration bound against speed (twin.plant), for check_feasible."""
+    from twin import plant
+
+    motor = plant.load_motor(motor_path)
+    return lambda rate_rad_s: plant.max_accel_rad_s2(motor, rate_rad_s)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from twin import csvio
+
+    parser = argparse.ArgumentParser(
+        prog="python -m twin.profile",
+        description="Write the 10 ms motion profile (lookup table) of the paper's ship model.",
+    )
+    parser.add_argument("--wave", default="regular", help="regular (eq. 14) or irregular (eq. 15); default regular")
+    parser.add_argument(
+        "--input", default=None, help="instead of the ship model: a CSV with time_s,angle_rad (any rate) to resample and check"
+    )
+    parser.add_argument("--axis", default="pitch", help="pitch (eq. 1) or roll (eq. 2); default pitch")
+    parser.add_argument("--duration", type=float, default=20.0, help="seconds, default 20 (the paper's profile)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the irregular phases, default 0")
+    parser.add_argument("--spectrum", default=None, help=f"irregular spectrum: {' or '.join(waves.SPECTRA)} (default: waves file)")
+    parser.add_argument("--ship-params", default=None, help="ship TOML file (default assets/params/ship.toml)")
+    parser.add_argument("--wave-params", default=None, help="waves TOML file (default assets/params/waves.toml)")
+    parser.add_argument("--out", required=True, help="CSV file to write; its metadata goes beside it as .json")
+    parser.add_argument("--plot", default=None, help="also draw pitch and roll like the paper's Fig. 4/5 to this PNG")
+    args = parser.parse_args(argv)
+    if args.input:
+        profile = csvio.read_user_profile(args.input)
+        check_feasible(profile, motor_accel_limit(), where=args.input)
+    else:
+        ship.check_axis(args.axis)
+        profile = model_profile(
+            args.axis, args.wave, args.duration, args.seed, args.ship_params, args.wave_params, args.spectrum
+        )
+    figure = None
+    if args.plot and args.input:
+        from twin import plots
+
+        figure = plots.profile_figure(profile, args.input)
+    elif args.plot:
+        other = "roll" if args.axis == "pitch" else "pitch"
+        both = {
+            args.axis: profile,
+            other: model_profile(other, args.wave, args.duration, args.seed, args.ship_params, args.wave_params, args.spectrum),
+        }
+        from twin import plots
+
+        figure = plots.ship_motion_figure(both, args.wave)
+    out = Path(args.out)
+    csvio.write_profile(out, profile)
+    print(f"wrote {out} ({len(profile.time_s)} rows, {TABLE_STEP_S * 1000:g} ms step) and {csvio.meta_path(out)}")
+    if figure is not None:
+        plots.save(figure, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":
+    from twin.cli import run_main
+
+    raise SystemExit(run_main(main))
