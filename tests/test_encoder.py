@@ -1,0 +1,104 @@
+"""AS5048A model against its datasheet: 14 bits, counts, noise, INL, seeded draws."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from twin.encoder import Encoder, EncoderParams, load_encoder
+from twin.errors import InputError
+
+COUNTS = 16384  # AS5048A datasheet: 14 bits
+STEP_RAD = 2 * math.pi / COUNTS
+DATASHEET_NOISE_RAD = math.radians(0.06)  # max rms
+DATASHEET_INL_RAD = math.radians(0.8)  # up to +-0.8 deg at 25 C
+
+
+@pytest.fixture()
+def params():
+    return load_encoder()
+
+
+def test_shipped_parameters_are_the_datasheet_with_noise_off(params):
+    assert params.bits == 14 and params.counts_per_rev == COUNTS
+    assert params.step_rad == pytest.approx(STEP_RAD)
+    assert params.noise_rms_rad == 0.0 and params.inl_amplitude_rad == 0.0
+
+
+def test_quantisation_step_and_exact_counts(params):
+    enc = Encoder(params, np.random.default_rng(42))
+    for k in (-8192, -8191, -1, 0, 1, 4096, 8191):
+        assert enc.read(k * STEP_RAD) == pytest.approx(k * STEP_RAD, abs=1e-15)
+    angles = np.linspace(-math.pi, math.pi - STEP_RAD, 200_001)
+    readings = np.array([enc.read(a) for a in angles])
+    steps = np.unique(np.round(np.diff(readings) / STEP_RAD, 9))
+    assert set(steps.tolist()) <= {0.0, 1.0}  # monotone, one count at a time: continuous within +-pi
+    assert np.max(np.abs(readings - angles)) <= STEP_RAD / 2 + 1e-12  # nearest count
+
+
+def test_counts_cover_0_to_16383_and_wrap(params):
+    enc = Encoder(params, np.random.default_rng(42))
+    angles = np.linspace(-5 * math.pi, 5 * math.pi, 4 * 5 * COUNTS + 1)
+    counts = np.array([enc.counts(a) for a in angles])
+    assert counts.min() == 0 and counts.max() == COUNTS - 1
+    assert len(np.unique(counts)) == COUNTS
+    assert enc.counts(0.0) == 0 and enc.counts(-STEP_RAD) == COUNTS - 1
+    assert enc.counts(2 * math.pi + 3 * STEP_RAD) == 3
+    # The signed reading wraps at pi, as the chip's count does.
+    assert enc.read(math.pi - 2 * STEP_RAD) == pytest.approx(math.pi - 2 * STEP_RAD)
+    assert enc.read(-math.pi) == pytest.approx(-math.pi)
+    assert enc.read(math.pi) == pytest.approx(-math.pi)
+
+
+def test_noise_rms_matches_the_setting(params):
+    noisy = dataclasses.replace(params, noise_rms_rad=DATASHEET_NOISE_RAD)
+    enc = Encoder(noisy, np.random.default_rng(42))
+    true_rad = 0.3 + 0.37 * STEP_RAD  # between counts
+    readings = np.array([enc.read(true_rad) for _ in range(40_000)])
+    # Quantising a noisy signal adds about step^2 / 12 of variance (Sheppard).
+    expected_rms = math.sqrt(DATASHEET_NOISE_RAD ** 2 + STEP_RAD ** 2 / 12)
+    assert np.std(readings) == pytest.approx(expected_rms, rel=0.03)
+    assert abs(np.mean(readings) - true_rad) < 4 * expected_rms / math.sqrt(len(readings))
+    # Gaussian: about 4.6 % beyond 2 sigma.
+    assert np.mean(np.abs(readings - true_rad) > 2 * expected_rms) == pytest.approx(0.0455, abs=0.006)
+
+
+def test_same_seed_same_readings_and_no_global_random_state(params):
+    noisy = dataclasses.replace(params, noise_rms_rad=DATASHEET_NOISE_RAD)
+    angles = np.linspace(-1.0, 1.0, 10_000)  # more than one noise block
+    np.random.seed(123)
+    global_before = np.random.get_state()[1].copy()
+    first = Encoder(noisy, np.random.default_rng(7))
+    second = Encoder(noisy, np.random.default_rng(7))
+    other = Encoder(noisy, np.random.default_rng(8))
+    r1 = [first.read(x) for x in angles]
+    r2 = [second.read(x) for x in angles]
+    r3 = [other.read(x) for x in angles]
+    assert r1 == r2
+    assert r1 != r3
+    np.testing.assert_array_equal(np.random.get_state()[1], global_before)
+
+
+def test_inl_is_one_harmonic_per_revolution(params):
+    phase = 0.9
+    inl = dataclasses.replace(params, inl_amplitude_rad=DATASHEET_INL_RAD, inl_phase_rad=phase)
+    enc = Encoder(inl, np.random.default_rng(42))
+    angles = np.linspace(-math.pi + 0.05, math.pi - 0.05, 5001)
+    error = np.array([enc.read(a) for a in angles]) - angles
+    np.testing.assert_allclose(error, DATASHEET_INL_RAD * np.sin(angles + phase), atol=STEP_RAD / 2 + 1e-12)
+
+
+def test_bad_parameters_and_generator(tmp_path, params):
+    with pytest.raises(TypeError, match="Generator"):
+        Encoder(params, 42)
+    path = tmp_path / "encoder.toml"
+    path.write_text("[encoder]\nbits = 14\nnoise_rms_rad = -1.0\ninl_amplitude_rad = 0.0\ninl_phase_rad = 0.0\n")
+    with pytest.raises(InputError, match="negative"):
+        load_encoder(path)
+    path.write_text("[encoder]\nbits = 14\n")
+    with pytest.raises(InputError, match="missing key"):
+        load_encoder(path)
+    assert isinstance(params, EncoderParams)

@@ -1,0 +1,118 @@
+"""Fit the motor model G(s) = b0 / (s^2 + a1 s + a0) to an open-loop sweep.
+
+The paper's section V identification (eq. 16), on a run folder's trace.csv
+(twin or hardware) or on the twin itself:
+
+    python tools/identify.py runs/chirp                  # writes runs/chirp/identify.{json,png}
+    python tools/identify.py runs/hw/trace.csv --velocity encoder
+    python tools/identify.py --twin pitch --png docs/fig7_identification.png
+
+Prints the fitted coefficients and DC gain beside eq. (16)'s and writes a JSON
+summary and a PNG like the paper's Fig. 7. The numerics are twin/identify.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from twin import identify
+from twin.cli import atomic_file, run_main
+from twin.errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (InputError) like every other bad input."""
+
+    def error(self, message: str):
+        raise InputError(f"{message} (see --help)")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = _Parser(
+        prog="identify.py",
+        description="Fit G(s) = b0/(s^2 + a1 s + a0), motor command mc -> joint velocity, to an "
+                    "open-loop sweep by a time-domain output-error fit, and compare it with the "
+                    "paper's eq. (16).")
+    p.add_argument("run", nargs="?", type=Path,
+                   help="run folder (its trace.csv) or a trace.csv; columns time_s, command and "
+                        "rate_rad_s or encoder_rad")
+    p.add_argument("--twin", choices=("pitch", "roll"),
+                   help="instead of a run, simulate the twin's own open-loop 1-10 Hz, 20 s sweep "
+                        "(10 kHz, logged at 1 kHz) in this orientation")
+    p.add_argument("--seed", type=int, default=0, help="encoder noise seed for --twin (default 0)")
+    p.add_argument("--velocity", choices=identify.VELOCITY_SOURCES, default="auto",
+                   help="velocity to fit: rate_rad_s, the differentiated encoder_rad, or auto "
+                        "(rate_rad_s when every row has one; default)")
+    p.add_argument("--json", type=Path, help="summary file (default: identify.json beside the trace, "
+                                             "or identify_twin_AXIS.json here)")
+    p.add_argument("--png", type=Path, help="figure like the paper's Fig. 7 (default: identify.png "
+                                            "beside the trace, or identify_twin_AXIS.png here)")
+    p.add_argument("--no-plot", action="store_true", help="skip the figure")
+    args = p.parse_args(argv)
+    if (args.run is None) == (args.twin is None):
+        raise InputError("give either a run folder / trace.csv or --twin AXIS, not both or neither")
+    return args
+
+
+def twin_trace(axis: str, seed: int, velocity: str) -> identify.Trace:
+    """Simulate the twin's open-loop sweep and sample it like a trace.csv."""
+    import numpy as np
+
+    from twin import chirp, encoder, plant
+
+    motor = plant.load_motor()
+    model = plant.build_model(axis, motor)
+    dt_s = model.opt.timestep
+    steps = int(round(chirp.CHIRP_DURATION_S / dt_s)) + 1
+    run = plant.simulate_open_loop(model, motor, chirp.chirp_command(np.arange(steps) * dt_s),
+                                   log_every_steps=int(round(1e-3 / dt_s)))
+    enc = encoder.Encoder(encoder.load_encoder(), np.random.default_rng(seed))
+    encoder_rad = np.array([enc.read(a) for a in run.angle_rad.tolist()])
+    return identify.trace_from_arrays(run.time_s, run.command, run.rate_rad_s, encoder_rad, velocity)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.twin:
+        source = f"twin {args.twin} (open-loop chirp, seed {args.seed})"
+        trace = twin_trace(args.twin, args.seed, args.velocity)
+        stem = Path(f"identify_twin_{args.twin}")
+        json_path, png_path = stem.with_suffix(".json"), stem.with_suffix(".png")
+    else:
+        source = str(args.run)
+        trace = identify.load_trace(args.run, args.velocity)
+        folder = args.run if args.run.is_dir() else args.run.parent
+        json_path, png_path = folder / "identify.json", folder / "identify.png"
+    json_path = args.json or json_path
+    png_path = args.png or png_path
+
+    print(f"fitting {len(trace.time_s)} rows at {1.0 / trace.sample_period_s:g} Hz "
+          f"(velocity from {trace.velocity_source}) ...", file=sys.stderr)
+    result = identify.fit_second_order(trace)
+    comparison = identify.compare(result.model)
+
+    fit, ref = result.model, identify.EQ16
+    print(f"{'':24s}{'fit':>14s}{'eq. (16)':>14s}")
+    for label, a, b in (("b0", fit.b0, ref.b0), ("a1 [1/s]", fit.a1, ref.a1), ("a0 [1/s^2]", fit.a0, ref.a0),
+                        ("DC gain [rad/s/unit]", fit.dc_gain_rad_s_per_unit, ref.dc_gain_rad_s_per_unit)):
+        print(f"{label:24s}{a:14.6g}{b:14.6g}")
+    print(f"fit vs eq. (16) over 1-10 Hz: magnitude within {comparison.max_abs_magnitude_error_pct:.3f} %, "
+          f"phase within {comparison.max_abs_phase_error_deg:.3f} deg, DC gain {comparison.dc_gain_error_pct:+.3f} %; "
+          f"rms residual {result.rms_residual_rad_s:.3g} rad/s")
+
+    with atomic_file(json_path) as f:
+        json.dump(identify.summary(result, comparison, source), f, indent=2)
+        f.write("\n")
+    print(f"wrote {json_path}")
+    if not args.no_plot:
+        with atomic_file(png_path, "wb") as f:
+            identify.plot_fig7(result, f, title=f"Motor identification: {source}")
+        print(f"wrote {png_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

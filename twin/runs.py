@@ -1,0 +1,76 @@
+"""The run folder (DESIGN.md): the one data contract of twin runs and hardware logs.
+
+    RUN/meta.json    source, axis, profile, seed, every parameter, versions, metrics
+    RUN/profile.csv  the 10 ms lookup table used
+    RUN/trace.csv    the controller trace (1 kHz by default)
+
+The folder is written into a temporary sibling and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin import csvio
+from twin.cli import atomic_dir
+from twin.params import REPO_DIR
+
+TRACE_COLUMNS = ("time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad", "rate_rad_s", "command")
+
+
+def versions() -> dict[str, str]:
+    import mujoco
+    import scipy
+
+    import twin
+
+    return {
+        "twin": twin.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "mujoco": mujoco.__version__,
+    }
+
+
+def git_revision() -> str | None:
+    """The checkout's commit (with '-dirty' for local changes), or None outside git."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_DIR, capture_output=True, text=True, timeout=5)
+        if rev.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO_DIR, capture_output=True, text=True, timeout=5)
+        return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[str, np.ndarray], trace_columns: dict[str, np.ndarray], extra_writers=()) -> Path:
+    """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU)."""
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        csvio.write_columns(tmp / "profile.csv", profile_columns, fmt="%.12g")
+        csvio.write_columns(tmp / "trace.csv", trace_columns, fmt="%.10g")
+        for write in extra_writers:
+            write(tmp)
+        csvio.write_json(tmp / "meta.json", meta)
+    return out_dir
+
+
+def read_meta(run_dir: str | Path) -> dict[str, Any]:
+    import json
+
+    from twin.errors import InputError
+
+    path = Path(run_dir) / "meta.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{run_dir}: not a run folder (no meta.json)") from None
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
