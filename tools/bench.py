@@ -9,6 +9,8 @@ machines are noisy, so compare ratios measured in one run.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import subprocess
 import sys
 import tempfile
@@ -66,7 +68,8 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp())
 
     def full_run():
-        run.main(["--profile", "regular", "--out", str(tmp / "run"), "--quiet"])
+        with contextlib.redirect_stdout(io.StringIO()):
+            run.main(["--profile", "regular", "--out", str(tmp / "run"), "--quiet"])
 
     def whole_process():
         subprocess.run([sys.executable, "-m", "twin.run", "--profile", "regular", "--out", str(tmp / "proc"), "--quiet"], check=True, capture_output=True)

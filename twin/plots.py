@@ -100,3 +100,29 @@ def complementary_figure(table: dict, speeds=(0.05, 7.5, 15.0)):
     fig.suptitle("Complementary sensitivity of the PI loop on eq. (16)")
     fig.tight_layout()
     return fig
+
+
+def tracking_figure(runs: list[dict], title: str):
+    """Reference and rotor angle, and their difference, per run, like the paper's Figs. 10 and 11.
+
+    Each run is a dict with label, time_s, reference_rad, angle_rad.
+    """
+    import numpy as np
+
+    fig, axes = plt.subplots(2, len(runs), figsize=(5.5 * len(runs), 6), sharex=True, squeeze=False)
+    for j, r in enumerate(runs):
+        top, bottom = axes[0, j], axes[1, j]
+        top.plot(r["time_s"], r["reference_rad"], "r--", lw=1.2, label="reference")
+        top.plot(r["time_s"], r["angle_rad"], "g-", lw=0.9, label="twin output")
+        top.set_title(r["label"])
+        top.set_ylabel("angle [rad]")
+        top.legend(loc="upper right")
+        err = np.asarray(r["angle_rad"]) - np.asarray(r["reference_rad"])
+        bottom.plot(r["time_s"], err, lw=0.6)
+        bottom.set_ylabel("error [rad]")
+        bottom.set_xlabel("time [s]")
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
