@@ -63,13 +63,17 @@ def main(argv=None) -> int:
 
     def closed_loop():
         c = SequenceController(params, prof.angle_rad)
-        simulate.closed_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor)
+        simulate.run_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor)
 
     tmp = Path(tempfile.mkdtemp())
 
     def full_run():
         with contextlib.redirect_stdout(io.StringIO()):
             run.main(["--profile", "regular", "--out", str(tmp / "run"), "--quiet"])
+
+    def run_without_imu():
+        with contextlib.redirect_stdout(io.StringIO()):
+            run.main(["--profile", "regular", "--out", str(tmp / "noimu"), "--quiet", "--no-imu"])
 
     def whole_process():
         subprocess.run([sys.executable, "-m", "twin.run", "--profile", "regular", "--out", str(tmp / "proc"), "--quiet"], check=True, capture_output=True)
@@ -78,14 +82,17 @@ def main(argv=None) -> int:
     t_py = best(bare_python, args.repeat)
     t_loop = best(closed_loop, args.repeat)
     t_run = best(full_run, args.repeat)
+    t_noimu = best(run_without_imu, args.repeat)
     t_proc = best(whole_process, args.repeat)
     us = 1e6 / CYCLES
     print(f"{'bare mj_step, nstep in C':42s} {t_c:7.3f} s  {t_c * us:6.2f} us/step")
     print(f"{'bare Python loop, trivial controller (a)':42s} {t_py:7.3f} s  {t_py * us:6.2f} us/step")
     print(f"{'closed loop: encoder + controller + step':42s} {t_loop:7.3f} s  {t_loop * us:6.2f} us/step")
     print(f"{'twin.run regular 20 s, files written (b)':42s} {t_run:7.3f} s  {t_run * us:6.2f} us/step")
+    print(f"{'twin.run regular 20 s, --no-imu':42s} {t_noimu:7.3f} s  {t_noimu * us:6.2f} us/step")
     print(f"{'whole process, imports included':42s} {t_proc:7.3f} s")
     print(f"ratio (b)/(a) = {t_run / t_py:.2f}   closed loop/(a) = {t_loop / t_py:.2f}   (a)/C = {t_py / t_c:.2f}")
+    print(f"IMU cost: run with IMU / without = {t_run / t_noimu:.2f}")
     return 0
 
 

@@ -126,3 +126,68 @@ def tracking_figure(runs: list[dict], title: str):
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def imu_figure(runs: list[dict], title: str):
+    """Gyro and accelerometer outputs per run, like the paper's Fig. 12.
+
+    Each run: label, axis ('pitch' or 'roll'), time_s, gyro_rad_s (M, 3),
+    accel_m_s2 (M, 3), gyro_limit_rad_s. Shown: the gyro axis along the motor
+    axis (pitch: y, roll: x) and the two accelerometer axes in the plane of
+    rotation (pitch: x and z, roll: y and z).
+    """
+    import numpy as np
+
+    fig, axes = plt.subplots(3, len(runs), figsize=(4.6 * len(runs), 7.5), sharex="col", squeeze=False)
+    for j, r in enumerate(runs):
+        g_axis, a_axes = (1, (0, 2)) if r["axis"] == "pitch" else (0, (1, 2))
+        t = r["time_s"]
+        ax = axes[0, j]
+        ax.plot(t, np.degrees(r["gyro_rad_s"][:, g_axis]), lw=0.6)
+        lim = np.degrees(r["gyro_limit_rad_s"])
+        ax.axhline(lim, color="r", ls=":", lw=0.8)
+        ax.axhline(-lim, color="r", ls=":", lw=0.8)
+        ax.set_ylim(-1.1 * max(lim, 1.0), 1.1 * max(lim, 1.0)) if np.max(np.abs(r["gyro_rad_s"][:, g_axis])) > 0.5 * r["gyro_limit_rad_s"] else None
+        ax.set_ylabel(f"gyro {'xyz'[g_axis]} [deg/s]")
+        ax.set_title(r["label"])
+        for row, a in zip((1, 2), a_axes):
+            axes[row, j].plot(t, r["accel_m_s2"][:, a], lw=0.6, color="tab:green")
+            axes[row, j].set_ylabel(f"accel {'xyz'[a]} [m/s$^2$]")
+        axes[2, j].set_xlabel("time [s]")
+        for ax in axes[:, j]:
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def bandwidth_figure(runs: list[dict], window_s: tuple[float, float], title: str):
+    """Tangential accelerometer output of twin runs at several bandwidth settings, over a short window.
+
+    Each run: label, time_s, accel_m_s2 (M, 3), axis, truth_t, truth (the ideal run's same axis).
+    """
+    import numpy as np
+
+    fig, (ax, ax_mean) = plt.subplots(2, 1, figsize=(10, 7), gridspec_kw={"height_ratios": [2, 1]})
+    for r in runs:
+        a = 0 if r["axis"] == "pitch" else 1
+        keep = (r["time_s"] >= window_s[0]) & (r["time_s"] <= window_s[1])
+        ax.step(r["time_s"][keep] * 1e3, r["accel_m_s2"][keep, a], where="post", lw=1.0, label=r["label"])
+    if runs and "truth_t" in runs[0]:
+        r = runs[0]
+        keep = (r["truth_t"] >= window_s[0]) & (r["truth_t"] <= window_s[1])
+        ax.plot(r["truth_t"][keep] * 1e3, r["truth"][keep], color="grey", lw=0.8, label="MuJoCo accelerometer, 10 kHz")
+    ax.set_xlabel("time [ms]")
+    ax.set_ylabel("tangential specific force [m/s$^2$]")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(True, alpha=0.3)
+    labels = [r["label"] for r in runs]
+    ripple = [r["ripple_m_s2"] for r in runs]
+    ax_mean.bar(range(len(runs)), ripple, color=[f"C{i}" for i in range(len(runs))])
+    ax_mean.set_xticks(range(len(runs)), labels, fontsize=8)
+    ax_mean.set_yscale("log")
+    ax_mean.set_ylabel("staircase ripple in the\n1 kHz output, rms [m/s$^2$]")
+    ax_mean.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

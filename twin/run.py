@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import csvio, metrics, plant, profile, runs, ship, simulate
+from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate
 from twin.chirp import chirp_command
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
@@ -50,6 +50,40 @@ def build_profile(name: str, axis: str, duration_s: float | None, seed: int) -> 
     return prof
 
 
+IMU_CHUNK_CYCLES = 10000  # feed the IMU model 1 s at a time (its per-call cost is ~0.1 ms)
+
+
+def synthesise_imu(trace: simulate.Trace, params: imu.ImuParams, rng: np.random.Generator):
+    """The MAX21100's samples from MuJoCo's accelerometer and gyro rows at 10 kHz."""
+    model = imu.Max21100(params, rng, input_rate_hz=CONTROL_RATE_HZ)
+    t = trace.full_time_s
+    gyro, accel = trace.sensor("gyro"), trace.sensor("accel")
+    chunks = [model.process(t[i : i + IMU_CHUNK_CYCLES], gyro[i : i + IMU_CHUNK_CYCLES], accel[i : i + IMU_CHUNK_CYCLES])
+              for i in range(0, len(t), IMU_CHUNK_CYCLES)]
+    return imu.ImuSamples.concatenate(chunks), model
+
+
+def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool):
+    """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files)."""
+    samples, imu_model = synthesise_imu(trace, params, rng)
+    frame = groundtruth.hinge_frame(model)
+    # The rotor's angle and rate at the IMU's own sample times (linear between 10 kHz rows).
+    full_t = trace.full_time_s
+    pose = groundtruth.imu_pose(
+        frame,
+        np.interp(samples.time_s, full_t, trace.sensor("rotor_angle")[:, 0]),
+        np.interp(samples.time_s, full_t, trace.sensor("rotor_rate")[:, 0]),
+    )
+    meta = {
+        "ideal": ideal,
+        "samples": len(samples),
+        "T_BS": frame["T_BS"],
+        "drawn_errors": imu_model.drawn_errors(),
+        "saturation": euroc.saturation_counts(samples),
+    }
+    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose)
+
+
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="python -m twin.run", description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="regular", help="regular, irregular, static, chirp or a CSV with time_s,angle_rad (default regular)")
@@ -63,6 +97,9 @@ def parse_args(argv):
     parser.add_argument("--encoder-params", default=None, help="encoder TOML (default assets/params/encoder.toml)")
     parser.add_argument("--controller-params", default=None, help="controller TOML (default assets/params/controller.toml)")
     parser.add_argument("--gains", default=None, help="gain table TOML (default assets/params/gains.toml)")
+    parser.add_argument("--imu-params", default=None, help="MAX21100 TOML (default assets/params/imu.toml; tools/allan.py writes one)")
+    parser.add_argument("--ideal-imu", action="store_true", help="every IMU error off: the exact MuJoCo readings at the output rate")
+    parser.add_argument("--no-imu", action="store_true", help="write no IMU files (tracking only)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     return parser.parse_args(argv)
 
@@ -74,7 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.trace_rate_hz <= 0 or CONTROL_RATE_HZ % args.trace_rate_hz:
         raise InputError(f"--trace-rate-hz must divide {CONTROL_RATE_HZ}, got {args.trace_rate_hz}")
-    rng = np.random.default_rng(args.seed)
+    # One seed, independent streams: the encoder's draws and the IMU's do not shift each other.
+    encoder_seed, imu_seed = np.random.SeedSequence(args.seed).spawn(2)
+    imu_params = imu.load_imu(args.imu_params)
+    if args.ideal_imu:
+        imu_params = imu.ideal(imu_params)
     motor = plant.load_motor(args.motor_params)
     mount = plant.load_mount(args.mount_params)
     encoder_params = load_encoder(args.encoder_params)
@@ -85,24 +126,29 @@ def main(argv: list[str] | None = None) -> int:
     if prof.meta.get("source") == "user-csv":
         profile.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
     model = plant.build_model(args.axis, motor, mount)
-    # The encoder's noise draws come after the profile's from the same seeded generator.
-    encoder = Encoder(encoder_params, rng)
+    encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
     trace_every = CONTROL_RATE_HZ // args.trace_rate_hz
     t_start = time.perf_counter()
     show = None if args.quiet else simulate.progress_printer("twin.run", t_start)
     if args.profile == "chirp":
         t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
-        trace = simulate.open_loop(model, chirp_command(t, duration_s=prof.duration_s), encoder, motor, trace_every, show)
+        driver = simulate.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller_params.command_limit)
+    else:
+        driver = SequenceController(controller_params, prof.angle_rad)
+    trace = simulate.run_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show)
+    if show and sys.stderr.isatty():
+        print(file=sys.stderr)
+    if args.profile == "chirp":
         reference = np.full_like(trace.time_s, np.nan)
         tracking = None
     else:
-        controller = SequenceController(controller_params, prof.angle_rad)
-        trace = simulate.closed_loop(model, controller, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show)
         reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
         full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
-        tracking = metrics.tracking(trace.full_angle_rad - full_ref)
-    if show and sys.stderr.isatty():
-        print(file=sys.stderr)
+        tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
+    imu_meta, extra_writers = None, []
+    if not args.no_imu:
+        imu_meta, write_imu = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
+        extra_writers.append(write_imu)
     meta = {
         "source": "twin",
         "axis": args.axis,
@@ -116,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         "cycles": trace.cycles,
         "tracking": tracking,
         "slip": {"cycles": trace.slip_cycles, "seconds": trace.slip_cycles / CONTROL_RATE_HZ},
-        "saturation": {"command_cycles": trace.saturated_cycles},
+        "saturation": {"command_cycles": trace.saturated_cycles, "imu_samples": imu_meta and imu_meta.pop("saturation")},
+        "imu": imu_meta,
         "wall_s": round(trace.wall_s, 3),
         "profile_meta": prof.meta,
         "params": {
@@ -124,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             "mount": as_dict(mount),
             "encoder": as_dict(encoder_params),
             "controller": as_dict(controller_params),
+            "imu": as_dict(imu_params),
         },
         "versions": runs.versions(),
         "git_revision": runs.git_revision(),
@@ -131,15 +179,18 @@ def main(argv: list[str] | None = None) -> int:
     trace_cols = {
         "time_s": trace.time_s,
         "reference_rad": reference,
-        "target_rad": trace.target_rad,
-        "step_index": trace.step_index.astype(float) if args.profile != "chirp" else np.full_like(trace.time_s, np.nan),
-        "encoder_rad": trace.encoder_rad,
-        "angle_rad": trace.angle_rad,
-        "rate_rad_s": trace.rate_rad_s,
-        "command": trace.command,
+        "target_rad": trace.column("target_rad"),
+        "step_index": np.where(trace.column("step_index") < 0, np.nan, trace.column("step_index")),
+        "encoder_rad": trace.column("encoder_rad"),
+        "angle_rad": trace.column("angle_rad"),
+        "rate_rad_s": trace.column("rate_rad_s"),
+        "command": trace.column("command"),
     }
-    runs.write_run(out, meta, prof.columns(), trace_cols)
+    runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers)
     print(f"wrote {out}  ({trace.cycles} cycles at 10 kHz in {trace.wall_s:.2f} s)")
+    sat = {k: v for k, v in (meta["saturation"]["imu_samples"] or {}).items() if v}
+    if sat:
+        print("IMU saturated samples: " + ", ".join(f"{k} {v}" for k, v in sat.items()))
     if tracking is not None:
         print(f"{args.axis} {args.profile}: {metrics.table_iii_row(tracking)}")
         print(f"schedule slip: {trace.slip_cycles} cycles ({trace.slip_cycles / CONTROL_RATE_HZ * 1000:.1f} ms)"

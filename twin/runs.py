@@ -54,8 +54,8 @@ def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[s
     """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU)."""
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        csvio.write_columns(tmp / "profile.csv", profile_columns, fmt="%.12g")
-        csvio.write_columns(tmp / "trace.csv", trace_columns, fmt="%.10g")
+        csvio.write_columns(tmp / "profile.csv", profile_columns)
+        csvio.write_columns(tmp / "trace.csv", trace_columns)
         for write in extra_writers:
             write(tmp)
         csvio.write_json(tmp / "meta.json", meta)
