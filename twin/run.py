@@ -29,10 +29,10 @@ NAMED_PROFILES = ("regular", "irregular", "static", "chirp")
 CONTROL_RATE_HZ = 10000  # section V
 
 
-def build_profile(name: str, axis: str, duration_s: float | None, seed: int) -> profile.MotionProfile:
+def build_profile(name: str, axis: str, duration_s: float | None, seed: int, waves_path=None, ship_path=None) -> profile.MotionProfile:
     """The named profile, or a user CSV resampled and checked against the motor."""
     if name in ("regular", "irregular"):
-        return profile.model_profile(axis, name, 20.0 if duration_s is None else duration_s, seed)
+        return profile.model_profile(axis, name, 20.0 if duration_s is None else duration_s, seed, ship_path, waves_path)
     if name in ("static", "chirp"):
         t = profile.table_times(20.0 if duration_s is None else duration_s)
         zeros = np.zeros_like(t)
@@ -92,6 +92,8 @@ def parse_args(argv):
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (irregular phases, encoder noise); default 0")
     parser.add_argument("--out", default=None, help="run folder to write (default runs/PROFILE_AXIS_sSEED)")
     parser.add_argument("--trace-rate-hz", type=int, default=1000, help="rows per second in trace.csv, dividing 10000 (default 1000)")
+    parser.add_argument("--wave-params", default=None, help="waves TOML (default assets/params/waves.toml)")
+    parser.add_argument("--ship-params", default=None, help="ship TOML (default assets/params/ship.toml)")
     parser.add_argument("--motor-params", default=None, help="motor TOML (default assets/params/motor.toml)")
     parser.add_argument("--mount-params", default=None, help="mount TOML (default assets/params/mount.toml)")
     parser.add_argument("--encoder-params", default=None, help="encoder TOML (default assets/params/encoder.toml)")
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     mount = plant.load_mount(args.mount_params)
     encoder_params = load_encoder(args.encoder_params)
     controller_params = load_controller(args.controller_params, args.gains, command_limit=plant.command_limit(motor))
-    prof = build_profile(args.profile, args.axis, args.duration, args.seed)
+    prof = build_profile(args.profile, args.axis, args.duration, args.seed, args.wave_params, args.ship_params)
     name = Path(args.profile).stem if args.profile not in NAMED_PROFILES else args.profile
     out = Path(args.out) if args.out else Path("runs") / f"{name}_{args.axis}_s{args.seed}"
     if prof.meta.get("source") == "user-csv":
@@ -164,7 +166,6 @@ def main(argv: list[str] | None = None) -> int:
         "slip": {"cycles": trace.slip_cycles, "seconds": trace.slip_cycles / CONTROL_RATE_HZ},
         "saturation": {"command_cycles": trace.saturated_cycles, "imu_samples": imu_meta and imu_meta.pop("saturation")},
         "imu": imu_meta,
-        "wall_s": round(trace.wall_s, 3),
         "profile_meta": prof.meta,
         "params": {
             "motor": as_dict(motor),

@@ -1,0 +1,141 @@
+"""`python -m twin.dataset` and the baseline filters: determinism, resumption, bad input, and the filters against truth."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from twin import dataset, filters
+from twin.filters.__main__ import evaluate_run, load_run
+from twin.params import default_path
+
+
+def config(tmp_path, name="cfg.toml", **override):
+    text = default_path("dataset").read_text()
+    for key, value in override.items():
+        lines = [ln for ln in text.splitlines() if not ln.startswith(f"{key} =")]
+        i = next(j for j, ln in enumerate(lines) if ln.startswith("[split]"))
+        lines.insert(i, f"{key} = {value}")
+        text = "\n".join(lines) + "\n"
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+def tree_bytes(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}
+
+
+def build(out, cfg, runs, workers):
+    return dataset.main(["--runs", str(runs), "--out", str(out), "--workers", str(workers), "--config", str(cfg)])
+
+
+def test_one_or_two_workers_give_the_same_bytes(tmp_path):
+    cfg = config(tmp_path, duration_s="1.5")
+    assert build(tmp_path / "a", cfg, 4, 1) == 0
+    assert build(tmp_path / "b", cfg, 4, 2) == 0
+    a, b = tree_bytes(tmp_path / "a"), tree_bytes(tmp_path / "b")
+    assert a.keys() == b.keys() and a == b
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert [r["index"] for r in manifest["runs"]] == [0, 1, 2, 3]
+    assert {r["split"] for r in manifest["runs"]} <= {"train", "validation", "test"}
+    seeds = [r["seed"] for r in manifest["runs"]]
+    assert len(set(seeds)) == 4  # every run its own seed
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "a" / "imu.parquet")
+    assert table.num_rows == sum(len((tmp_path / "a" / r["folder"] / "mav0/imu0/data.csv").read_text().splitlines()) - 1 for r in manifest["runs"])
+
+
+def test_killed_build_resumes_to_the_same_dataset(tmp_path):
+    cfg = config(tmp_path, duration_s="3.0")
+    assert build(tmp_path / "whole", cfg, 4, 1) == 0
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "twin.dataset", "--runs", "4", "--out", str(out), "--workers", "1", "--config", str(cfg)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (out / "runs" / "run_0001" / "meta.json").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    assert not (out / "manifest.json").exists()  # it really was stopped part-way
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "already complete" in r.stdout
+    assert tree_bytes(tmp_path / "whole") == tree_bytes(out)
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ({"colour": "3"}, "unknown key"),
+        ({"significant_height_m": "[4.0, 1.0]"}, "empty range"),
+        ({"wave": "[]"}, "empty choice"),
+        ({"axis": '["yaw"]'}, "unknown value 'yaw'"),
+    ],
+)
+def test_bad_configuration(tmp_path, capsys, override, message):
+    from twin.cli import run_main
+
+    cfg = config(tmp_path, **override)
+    assert run_main(dataset.main, ["--runs", "2", "--out", str(tmp_path / "d"), "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "d").exists()
+
+
+def test_folder_holding_another_dataset_is_refused(tmp_path, capsys):
+    from twin.cli import run_main
+
+    out = tmp_path / "d"
+    assert build(out, config(tmp_path, duration_s="1.0"), 1, 1) == 0
+    before = tree_bytes(out)
+    other = config(tmp_path, name="other.toml", duration_s="1.0", seed="9")
+    assert run_main(dataset.main, ["--runs", "1", "--out", str(out), "--config", str(other)]) == 2
+    assert "holds another dataset" in capsys.readouterr().err
+    assert tree_bytes(out) == before
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("mine")
+    assert run_main(dataset.main, ["--runs", "1", "--out", str(tmp_path / "junk")]) == 2
+
+
+@pytest.fixture(scope="module")
+def test_split(tmp_path_factory):
+    """Three regular and three irregular 10 s runs, all in the test split."""
+    root = tmp_path_factory.mktemp("filters")
+    out = {}
+    for wave in ("regular", "irregular"):
+        cfg = config(root, name=f"{wave}.toml", wave=f'["{wave}"]', duration_s="10.0")
+        text = cfg.read_text().replace("train = 0.7", "train = 0.0").replace("validation = 0.15", "validation = 0.0").replace("test = 0.15", "test = 1.0")
+        cfg.write_text(text)
+        assert build(root / wave, cfg, 3, 2) == 0
+        out[wave] = root / wave
+    return out
+
+
+def test_true_angle_matches_the_rotor_angle(test_split):
+    for folder in sorted((test_split["irregular"] / "runs").iterdir()):
+        r = load_run(folder)
+        t_s = r["gt"][:, 0] * 1e-9
+        trace = np.loadtxt(folder / "trace.csv", delimiter=",", skiprows=1, usecols=(0, 5))
+        truth = filters.true_angle_rad(r["gt"][:, 4:8], r["meta"]["axis"])
+        np.testing.assert_allclose(truth, np.interp(t_s, trace[:, 0], trace[:, 1]), atol=2e-3)
+
+
+@pytest.mark.parametrize("wave", ["regular", "irregular"])
+def test_kalman_beats_gyro_and_accel_alone(test_split, wave):
+    results = [evaluate_run(f, seed=i) for i, f in enumerate(sorted((test_split[wave] / "runs").iterdir()))]
+    rms = {name: np.sqrt(np.mean([r[name]["rms_rad"] ** 2 for r in results])) for name in filters.ESTIMATORS}
+    assert rms["kalman"] < rms["gyro_only"] and rms["kalman"] < rms["accel_only"], rms
+
+
+def test_evaluate_command_prints_every_estimator(test_split):
+    r = subprocess.run([sys.executable, "-m", "twin.filters", "evaluate", str(test_split["regular"])], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for name in filters.ESTIMATORS:
+        assert name in r.stdout
+    bad = subprocess.run([sys.executable, "-m", "twin.filters", "evaluate", str(test_split["regular"] / "nothing")], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

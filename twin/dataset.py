@@ -1,0 +1,288 @@
+"""`python -m twin.dataset`: many twin runs for Kalman / particle filter work, with splits.
+
+    python -m twin.dataset --runs 200 --out data/ [--workers 2] [--config FILE]
+
+DIR/
+  dataset.json           the configuration and seed (a rerun must match it)
+  runs/run_0000/ ...     one run folder each (EuRoC layout under mav0/)
+  manifest.json          every run's seed, drawn parameters and split
+  imu.parquet            all runs' IMU samples with ground truth, one row per sample
+
+Each run's draws and seed come from SeedSequence([dataset seed, index]), so
+the dataset is byte-identical whatever the number of workers, and a rerun
+skips the runs already complete (run folders are renamed into place only when
+complete, so a killed build leaves none half-written).
+
+Parquet, not HDF5, for the consolidated file: it is columnar and compressed,
+read directly by pyarrow, pandas, polars and most ML data loaders, and its
+writer (pyarrow) already ships with rerun-sdk, where HDF5 would add h5py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.cli import atomic_file, run_main
+from twin.errors import InputError
+from twin.params import default_path, read_toml
+
+# What a configuration may name, and the kind of each (see assets/params/dataset.toml).
+CHOICES = {"wave": ("regular", "irregular"), "axis": ("pitch", "roll"), "spectrum": ("jonswap", "pierson-moskowitz")}
+RANGES = (
+    "significant_height_m", "peak_period_s", "gyro_noise_scale", "accel_noise_scale",
+    "coulomb_friction_n_m", "encoder_noise_rms_rad", "duration_s",
+)  # fmt: skip
+SPLITS = ("train", "validation", "test")
+
+
+def load_config(path: str | Path | None = None) -> dict[str, Any]:
+    """The dataset configuration, checked: unknown keys, empty ranges, bad choices refused."""
+    path = Path(path) if path is not None else default_path("dataset")
+    cfg = read_toml(path)
+    out: dict[str, Any] = {"seed": 0, "split": {"train": 0.7, "validation": 0.15, "test": 0.15}}
+    for key, value in cfg.items():
+        where = f"{path}: key '{key}'"
+        if key == "seed":
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise InputError(f"{where}: must be a non-negative integer")
+            out[key] = value
+        elif key == "split":
+            if set(value) != set(SPLITS) or any(not isinstance(v, (int, float)) or v < 0 for v in value.values()):
+                raise InputError(f"{where}: needs train, validation and test fractions >= 0")
+            if abs(sum(value.values()) - 1.0) > 1e-9:
+                raise InputError(f"{where}: the fractions must add up to 1")
+            out[key] = {k: float(v) for k, v in value.items()}
+        elif key in CHOICES:
+            options = [value] if isinstance(value, str) else value
+            if not isinstance(options, list) or not options:
+                raise InputError(f"{where}: an empty choice")
+            for o in options:
+                if o not in CHOICES[key]:
+                    raise InputError(f"{where}: unknown value {o!r} (use {', '.join(CHOICES[key])})")
+            out[key] = options
+        elif key in RANGES:
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                value = [value, value]
+            if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+                raise InputError(f"{where}: expected a number or a [low, high] range")
+            if value[0] > value[1]:
+                raise InputError(f"{where}: empty range [{value[0]}, {value[1]}]")
+            if value[0] < 0:
+                raise InputError(f"{where}: must not be negative")
+            out[key] = [float(value[0]), float(value[1])]
+        else:
+            raise InputError(f"{where}: unknown key")
+    for key in ("wave", "axis", "duration_s"):
+        if key not in out:
+            raise InputError(f"{path}: missing key '{key}'")
+    if out["duration_s"][0] <= 0:
+        raise InputError(f"{path}: key 'duration_s': must be positive")
+    return out
+
+
+def draw_run(cfg: dict[str, Any], index: int) -> dict[str, Any]:
+    """The run's parameters and seed, from SeedSequence([dataset seed, index]) in a fixed order."""
+    rng = np.random.default_rng(np.random.SeedSequence([cfg["seed"], index]))
+    run: dict[str, Any] = {"index": index, "seed": int(rng.integers(0, 2**31 - 1))}
+    for key in ("wave", "axis", "spectrum"):
+        if key in cfg:
+            run[key] = cfg[key][int(rng.integers(len(cfg[key])))]
+    for key in RANGES:
+        if key in cfg:
+            lo, hi = cfg[key]
+            run[key] = float(rng.uniform(lo, hi)) if hi > lo else lo
+    run["duration_s"] = round(run["duration_s"], 2)  # whole table steps
+    return run
+
+
+def splits(cfg: dict[str, Any], n_runs: int) -> list[str]:
+    """Each run's split, from a seeded permutation of the indices."""
+    order = np.random.default_rng(np.random.SeedSequence([cfg["seed"], 2**32 - 1])).permutation(n_runs)
+    counts = np.floor(np.array([cfg["split"][s] for s in SPLITS]) * n_runs).astype(int)
+    counts[0] = n_runs - counts[1:].sum()
+    labels = np.repeat(np.array(SPLITS), counts)
+    out = [""] * n_runs
+    for rank, i in enumerate(order):
+        out[i] = str(labels[rank])
+    return out
+
+
+def _set_keys(text: str, values: dict[str, str], where: str) -> str:
+    """Replace `key = value` lines of a shipped TOML file (keeps its comments)."""
+    for key, value in values.items():
+        text, n = re.subn(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+        if n != 1:
+            raise RuntimeError(f"{where}: key {key} not found once")
+    return text
+
+
+def _scaled_list(text: str, key: str, factor: float) -> str:
+    m = re.search(rf"(?m)^{key} = \[(.*)\]", text)
+    values = [float(v) * factor for v in m.group(1).split(",")]
+    return "[" + ", ".join(repr(v) for v in values) + "]"
+
+
+def parameter_files(run: dict[str, Any], folder: Path) -> list[str]:
+    """Write the run's parameter files (the shipped ones with the drawn values) and return twin.run's flags."""
+    args = []
+    waves = default_path("waves").read_text()
+    w = {}
+    if "spectrum" in run:
+        w["spectrum"] = json.dumps(run["spectrum"])
+    for key in ("significant_height_m", "peak_period_s"):
+        if key in run:
+            w[key] = repr(run[key])
+    (folder / "waves.toml").write_text(_set_keys(waves, w, "waves.toml"))
+    args += ["--wave-params", str(folder / "waves.toml")]
+    imu_text = default_path("imu").read_text()
+    i = {}
+    if "gyro_noise_scale" in run:
+        i["gyro_noise_density_rad_s_rthz"] = _scaled_list(imu_text, "gyro_noise_density_rad_s_rthz", run["gyro_noise_scale"])
+    if "accel_noise_scale" in run:
+        i["accel_noise_density_m_s2_rthz"] = _scaled_list(imu_text, "accel_noise_density_m_s2_rthz", run["accel_noise_scale"])
+    (folder / "imu.toml").write_text(_set_keys(imu_text, i, "imu.toml"))
+    args += ["--imu-params", str(folder / "imu.toml")]
+    if "coulomb_friction_n_m" in run:
+        text = _set_keys(default_path("motor").read_text(), {"coulomb_friction_n_m": repr(run["coulomb_friction_n_m"])}, "motor.toml")
+        (folder / "motor.toml").write_text(text)
+        args += ["--motor-params", str(folder / "motor.toml")]
+    if "encoder_noise_rms_rad" in run:
+        text = _set_keys(default_path("encoder").read_text(), {"noise_rms_rad": repr(run["encoder_noise_rms_rad"])}, "encoder.toml")
+        (folder / "encoder.toml").write_text(text)
+        args += ["--encoder-params", str(folder / "encoder.toml")]
+    return args
+
+
+def run_folder(root: Path, index: int) -> Path:
+    return root / "runs" / f"run_{index:04d}"
+
+
+def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
+    """Make one run folder (in a worker process). Returns the run with its wall time."""
+    from twin import run as twin_run
+
+    root_p = Path(root)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=".params.", dir=root_p) as tmp:
+        argv = ["--profile", run["wave"], "--axis", run["axis"], "--duration", repr(run["duration_s"]),
+                "--seed", str(run["seed"]), "--out", str(run_folder(root_p, run["index"])), "--quiet"]  # fmt: skip
+        argv += parameter_files(run, Path(tmp))
+        with contextlib.redirect_stdout(io.StringIO()):
+            twin_run.main(argv)
+    return {**run, "wall_s": time.perf_counter() - t0}
+
+
+def consolidate(root: Path, runs: list[dict[str, Any]], split_of: list[str]) -> Path:
+    """imu.parquet: every run's IMU samples and ground truth, in run order."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from twin.filters import true_angle_rad
+
+    tables = []
+    for run in runs:
+        folder = run_folder(root, run["index"])
+        d = np.loadtxt(folder / "mav0/imu0/data.csv", delimiter=",", comments="#", ndmin=2)
+        g = np.loadtxt(folder / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#", ndmin=2)
+        n = len(d)
+        cols = {
+            "run": np.full(n, run["index"], dtype=np.int32),
+            "split": [split_of[run["index"]]] * n,
+            "wave": [run["wave"]] * n,
+            "axis": [run["axis"]] * n,
+            "timestamp_ns": d[:, 0].astype(np.int64),
+        }
+        for j, name in enumerate(("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")):
+            cols[name] = d[:, 1 + j]
+        for j, name in enumerate(("p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z",
+                                  "b_w_x", "b_w_y", "b_w_z", "b_a_x", "b_a_y", "b_a_z")):  # fmt: skip
+            cols[name] = g[:, 1 + j]
+        cols["angle_rad"] = true_angle_rad(g[:, 4:8], run["axis"])
+        tables.append(pa.table(cols))
+    path = root / "imu.parquet"
+    with atomic_file(path, "wb") as f:
+        pq.write_table(pa.concat_tables(tables), f, compression="zstd")
+    return path
+
+
+def check_root(root: Path, cfg: dict[str, Any]) -> None:
+    """Refuse an output folder that holds something else or another dataset."""
+    marker = root / "dataset.json"
+    if marker.exists():
+        old = json.loads(marker.read_text())
+        if old.get("config") != cfg:
+            raise InputError(f"{root}: holds another dataset (its dataset.json has another configuration or seed)")
+    elif root.exists() and any(p.name not in ("runs",) and not p.name.startswith(".") for p in root.iterdir()):
+        raise InputError(f"{root}: not empty and not a dataset; choose a new folder")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m twin.dataset", description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, required=True, help="number of runs")
+    parser.add_argument("--out", required=True, help="dataset folder")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
+    parser.add_argument("--config", default=None, help="configuration TOML (default assets/params/dataset.toml)")
+    args = parser.parse_args(argv)
+    if args.runs < 1:
+        raise InputError(f"--runs must be at least 1, got {args.runs}")
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    cfg = load_config(args.config)
+    root = Path(args.out)
+    check_root(root, cfg)
+    (root / "runs").mkdir(parents=True, exist_ok=True)
+    with atomic_file(root / "dataset.json") as f:
+        json.dump({"config": cfg}, f, indent=2)
+    runs = [draw_run(cfg, i) for i in range(args.runs)]
+    todo = [r for r in runs if not (run_folder(root, r["index"]) / "meta.json").exists()]
+    for stale in (root / "runs").glob(".run_*"):  # a killed build's partial folders
+        shutil.rmtree(stale, ignore_errors=True)
+    print(f"{args.runs} runs, {len(runs) - len(todo)} already complete; building {len(todo)} with {args.workers} worker(s)")
+    t0 = time.perf_counter()
+    done_sim_s = 0.0
+    tty = sys.stderr.isatty()
+    if todo:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = [pool.submit(build_run, str(root), r) for r in todo]
+            for k, fut in enumerate(as_completed(futures), 1):
+                r = fut.result()
+                done_sim_s += r["duration_s"]
+                wall = time.perf_counter() - t0
+                left = wall / k * (len(todo) - k)
+                line = f"  {k}/{len(todo)} runs  {done_sim_s / wall:6.1f} simulated s per wall s  {left:5.0f} s left"
+                if tty:
+                    print("\r" + line, end="", file=sys.stderr, flush=True)
+                elif k == len(todo) or k % max(1, len(todo) // 10) == 0:
+                    print(line, file=sys.stderr, flush=True)
+        if tty:
+            print(file=sys.stderr)
+    split_of = splits(cfg, args.runs)
+    manifest = {
+        "config": cfg,
+        "runs": [{**r, "folder": str(run_folder(Path("."), r["index"])), "split": split_of[r["index"]]} for r in runs],
+    }
+    with atomic_file(root / "manifest.json") as f:
+        json.dump(manifest, f, indent=2)
+    parquet = consolidate(root, runs, split_of)
+    wall = time.perf_counter() - t0
+    total = sum(r["duration_s"] for r in todo)
+    print(f"wrote {root}/manifest.json and {parquet} ({total:.0f} simulated s in {wall:.1f} s: {total / max(wall, 1e-9):.1f}x real time)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_main(main))
