@@ -1,0 +1,185 @@
+"""`python -m twin.paper --out DIR`: the paper's figures and Table III, reproduced from the twin.
+
+Figs. 4 and 5 (ship model), 7 (identification of the twin's own chirp),
+8 and 9 (gain table, complementary sensitivity), 10 and 11 (tracking, the
+ensemble average of 50 runs), 12 (IMU outputs) and Table III (MAE, MAXE,
+RMSE of the ensemble average, with the paper's hardware figures beside the
+twin's). DIR/README.md indexes them.
+
+The 50 "repeated experiments" of Table III differ, on the twin, only in the
+seed of the encoder's noise: the profile (and, for irregular waves, its
+phases) is the same in all 50, as it was on the rig. Encoder noise: 0.3 mrad
+rms by default, an assumption: the AS5048A datasheet bounds it at 1.05 mrad
+(0.06 deg) rms, and with 0.3 mrad one twin run's MAE on the irregular pitch
+profile (0.0036 rad) comes out near the paper's 0.0038 (measured with
+`python -m twin.run --profile irregular --encoder-params FILE`), whereas at
+the datasheet bound the schedule slips by over 100 ms and the errors triple.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from twin import csvio, metrics, tuning
+from twin.cli import atomic_file, run_main
+from twin.errors import InputError
+from twin.params import default_path
+
+# Table III of the paper: hardware, ensemble average of 50 runs, rad.
+PAPER_TABLE_III = {
+    ("regular", "pitch"): {"mae_rad": 0.0036, "maxe_rad": 0.0110, "rmse_rad": 0.0042},
+    ("regular", "roll"): {"mae_rad": 0.0029, "maxe_rad": 0.0091, "rmse_rad": 0.0034},
+    ("irregular", "pitch"): {"mae_rad": 0.0038, "maxe_rad": 0.0112, "rmse_rad": 0.0044},
+    ("irregular", "roll"): {"mae_rad": 0.0037, "maxe_rad": 0.0118, "rmse_rad": 0.0043},
+}
+PROFILES = [("regular", "pitch"), ("regular", "roll"), ("irregular", "pitch"), ("irregular", "roll")]
+DEFAULT_ENCODER_NOISE_RAD = 3.0e-4  # assumption, see the module docstring
+PAPER_BANDWIDTH_HZ = 100.0  # section V: "The bandwidth is around 100 Hz" (Fig. 9)
+
+
+def _one_run(args: tuple[str, list[str]]) -> str:
+    from twin import run as twin_run
+
+    out, argv = args
+    with contextlib.redirect_stdout(io.StringIO()):
+        twin_run.main(argv + ["--out", out, "--quiet"])
+    return out
+
+
+def _trace(folder: Path) -> dict[str, np.ndarray]:
+    return csvio.read_columns(folder / "trace.csv", ("time_s", "reference_rad", "angle_rad"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m twin.paper", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="folder for the figures, tables and runs")
+    parser.add_argument("--runs", type=int, default=50, help="ensemble size per profile (paper: 50)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--encoder-noise-rad", type=float, default=DEFAULT_ENCODER_NOISE_RAD, help="encoder noise rms for the ensemble (default 3e-4)")
+    args = parser.parse_args(argv)
+    if args.runs < 1 or args.workers < 1:
+        raise InputError("--runs and --workers must be at least 1")
+    if not (args.encoder_noise_rad >= 0 and np.isfinite(args.encoder_noise_rad)):
+        raise InputError(f"--encoder-noise-rad must be a non-negative number, got {args.encoder_noise_rad}")
+    from twin import plots, profile
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    written = []
+
+    def save(fig, name):
+        plots.save(fig, out / name)
+        written.append(name)
+        print(f"wrote {out / name}")
+
+    # Figs. 4 and 5: the ship model.
+    for wave, name in (("regular", "fig4_regular.png"), ("irregular", "fig5_irregular.png")):
+        both = {axis: profile.model_profile(axis, wave, 20.0, 0) for axis in ("pitch", "roll")}
+        save(plots.ship_motion_figure(both, wave), name)
+    # Figs. 8 and 9: the gain table.
+    from twin.controller import load_schedule
+
+    table = tuning.design_table(load_schedule())
+    save(plots.gain_table_figure(table), "fig8_gains.png")
+    save(plots.complementary_figure(table), "fig9_complementary.png")
+    bandwidths = {v: tuning.bandwidth_hz(float(np.interp(v, table["speeds_rad_s"], table["kp_per_rad"])), float(np.interp(v, table["speeds_rad_s"], table["ki_per_rad_s"]))) for v in (0.05, 7.5, 15.0)}
+
+    runs_dir = out / "runs"
+    with tempfile.TemporaryDirectory() as tmp:
+        enc = Path(tmp) / "encoder.toml"
+        enc.write_text(re.sub(r"(?m)^noise_rms_rad = .*$", f"noise_rms_rad = {args.encoder_noise_rad!r}", default_path("encoder").read_text()))
+        jobs = [(str(runs_dir / "chirp_pitch"), ["--profile", "chirp", "--axis", "pitch", "--no-imu"])]
+        for wave, axis in PROFILES:
+            jobs.append((str(runs_dir / f"{wave}_{axis}_imu"), ["--profile", wave, "--axis", axis]))
+            # The same table in every repeat (the irregular phases of seed 0), as on the rig:
+            # the run seed then varies only the encoder noise.
+            table = Path(tmp) / f"{wave}_{axis}.csv"
+            csvio.write_profile(table, profile.model_profile(axis, wave, 20.0, 0))
+            for seed in range(args.runs):
+                jobs.append((str(runs_dir / f"{wave}_{axis}" / f"seed{seed:02d}"),
+                             ["--profile", str(table), "--axis", axis, "--seed", str(seed), "--no-imu", "--encoder-params", str(enc)]))  # fmt: skip
+        print(f"running {len(jobs)} twin runs on {args.workers} worker(s) ...", flush=True)
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            for k, _ in enumerate(pool.map(_one_run, jobs, chunksize=4), 1):
+                if k % 20 == 0 or k == len(jobs):
+                    print(f"  {k}/{len(jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+    # Fig. 7: identification of the twin's chirp.
+    from twin import identify
+
+    fit = identify.fit_second_order(identify.load_trace(runs_dir / "chirp_pitch" / "trace.csv"))
+    cmp7 = identify.compare(fit.model)
+    identify.plot_fig7(fit, out / "fig7_identification.png", title="Motor identification of the twin's open-loop chirp")
+    written.append("fig7_identification.png")
+
+    # Figs. 10, 11 and Table III: the ensemble average of the runs.
+    rows, panels = {}, {}
+    for wave, axis in PROFILES:
+        traces = [_trace(runs_dir / f"{wave}_{axis}" / f"seed{s:02d}") for s in range(args.runs)]
+        n = min(len(t["time_s"]) for t in traces)  # a run that slipped is longer
+        mean_angle = np.mean([t["angle_rad"][:n] for t in traces], axis=0)
+        ref = traces[0]["reference_rad"][:n]
+        ensemble = metrics.tracking(mean_angle - ref)
+        per_run = [metrics.tracking(t["angle_rad"][:n] - ref) for t in traces]
+        rows[(wave, axis)] = {"ensemble": ensemble, "per_run_mean": {k: float(np.mean([m[k] for m in per_run])) for k in ensemble}}
+        panels.setdefault(wave, []).append({"label": f"{axis}, {wave}: ensemble of {args.runs}, MAXE {ensemble['maxe_rad']:.4f} rad",
+                                            "time_s": traces[0]["time_s"][:n], "reference_rad": ref, "angle_rad": mean_angle})  # fmt: skip
+    save(plots.tracking_figure(panels["regular"], "Tracking, regular wave inputs (paper Fig. 10; twin ensemble average)"), "fig10_tracking_regular.png")
+    save(plots.tracking_figure(panels["irregular"], "Tracking, irregular wave inputs (paper Fig. 11; twin ensemble average)"), "fig11_tracking_irregular.png")
+
+    # Fig. 12: the IMU outputs.
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+    from plot_imu import load_imu_run
+
+    save(plots.imu_figure([load_imu_run(str(runs_dir / f"{w}_{a}_imu")) for w, a in PROFILES], "MAX21100 outputs (paper Fig. 12; twin)"), "fig12_imu.png")
+
+    # Table III, the twin beside the paper.
+    lines = [
+        "| profile | MAE twin | MAE paper | MAXE twin | MAXE paper | RMSE twin | RMSE paper | MAE twin, single runs |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key in PROFILES:
+        e, p, s = rows[key]["ensemble"], PAPER_TABLE_III[key], rows[key]["per_run_mean"]
+        lines.append(f"| {key[1]} {key[0]} | {e['mae_rad']:.4f} | {p['mae_rad']:.4f} | {e['maxe_rad']:.4f} | {p['maxe_rad']:.4f} | "
+                     f"{e['rmse_rad']:.4f} | {p['rmse_rad']:.4f} | {s['mae_rad']:.4f} |")  # fmt: skip
+    table_md = "\n".join(lines)
+    print("\nTable III (rad): twin ensemble average of", args.runs, "runs beside the paper's hardware")
+    print(table_md)
+    print(f"\nFig. 7: fit of the twin's chirp against eq. (16): magnitude within {np.max(np.abs(cmp7.magnitude_error_pct)):.2f} %, "
+          f"phase within {np.max(np.abs(cmp7.phase_error_deg)):.2f} deg, DC gain {cmp7.dc_gain_error_pct:+.2f} %")
+    print("Fig. 9: closed-loop bandwidth " + ", ".join(f"{bw:.0f} Hz at {v:g} rad/s" for v, bw in bandwidths.items())
+          + f" (paper: about {PAPER_BANDWIDTH_HZ:.0f} Hz)")
+    result = {
+        "runs_per_profile": args.runs,
+        "encoder_noise_rad": args.encoder_noise_rad,
+        "table_iii": {f"{w}_{a}": {"twin": rows[(w, a)], "paper": PAPER_TABLE_III[(w, a)]} for w, a in PROFILES},
+        "fig7_vs_eq16": cmp7.as_dict(),
+        "fig9_bandwidth_hz": {str(v): bw for v, bw in bandwidths.items()},
+        "wall_s": time.perf_counter() - t0,
+    }
+    with atomic_file(out / "table_iii.json") as f:
+        json.dump(csvio.to_jsonable(result), f, indent=2)
+    readme = ["# The paper reproduced by the twin", "", f"Made by `python -m twin.paper --out {args.out}` in {result['wall_s']:.0f} s.", "",
+              f"## Table III (rad): ensemble average of {args.runs} twin runs per profile, encoder noise {args.encoder_noise_rad:g} rad rms", "",
+              table_md, "", "## Figures", ""] + [f"- [{n}]({n})" for n in written]  # fmt: skip
+    with atomic_file(out / "README.md") as f:
+        f.write("\n".join(readme) + "\n")
+    print(f"wrote {out / 'README.md'} and {out / 'table_iii.json'} in {result['wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_main(main))
