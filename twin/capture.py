@@ -1,0 +1,677 @@
+"""Capture the device's telemetry into a hardware run folder, keeping every byte received.
+
+    python tools/capture.py --port /dev/ttyACM0 --out runs/hw1 --duration 20 --start --profile regular
+    python tools/capture.py --port /dev/pts/3 --out runs/hw2              # listen until the run ends
+    python tools/capture.py --from-raw runs/hw2.cap --out runs/hw2        # convert a capture again
+
+While capturing, every chunk of bytes the port gives is appended to the raw
+capture file (``OUT.cap`` by default) the moment it arrives, one write per
+chunk, so a killed process or a pulled cable loses nothing that was received;
+the file is fsync'ed every second. A progress line shows the frames, their
+rate, bad frames (CRC or framing), frames lost (gaps in the seq numbers) and
+time jumps. At the end the raw file is decoded again, from disk, into the run
+folder (twin.hwrun), and moved into it as raw.cap; meta.json lists every
+fault seen.
+
+--duration counts device seconds (the tick counter), which on the rig are
+wall seconds; with the virtual device's --speed they pass faster. Without it,
+the capture ends when the profile ends (ST_DONE), on Ctrl-C, when the device
+goes silent, or when the port disconnects.
+
+Exit status: 0 done, 1 the device refused or did not answer, 2 bad input,
+3 cut short (disconnect or silence): the run folder then holds every frame
+received up to the last good one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import datetime
+import json
+import math
+import os
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from twin import hwrun, imu, runs
+from twin import protocol as P
+from twin.errors import InputError
+from twin.link import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, DeviceClient, DeviceRefused, LinkError, open_port
+
+RAW_MAGIC = b"TWINCAP1\n"
+_RECORD = struct.Struct("<BIq")  # direction, byte count, host time [ns since the epoch]
+DIR_RX, DIR_TX, DIR_NOTE = 0, 1, 2
+FSYNC_EVERY_S = 1.0
+MAX_FAULT_EVENTS = 1000  # per capture, in meta.json; the counts are always complete
+DRIFT_MIN_SPAN_S = 1.0  # shorter captures give no drift estimate
+DRIFT_WINDOWS = 20
+EXIT_DEVICE = 1
+EXIT_CUT_SHORT = 3
+
+
+# ---- the raw capture file ------------------------------------------------------------------
+
+class RawWriter:
+    """Append-only capture file: magic line, JSON header line, then records.
+
+    Each record is ``direction u8 | length u32 | host_time_ns i64 | bytes`` (little-endian):
+    DIR_RX bytes received, DIR_TX frames sent, DIR_NOTE a JSON note (the START
+    seq, the reason the capture ended). Written with one os.write per record
+    (no user-space buffer to lose) from the reader thread and the main thread.
+    """
+
+    def __init__(self, path: str | Path, header: dict):
+        self.path = Path(path)
+        try:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            raise InputError(f"{self.path} exists: convert it with --from-raw, or remove it") from None
+        except OSError as e:
+            raise InputError(f"cannot create {self.path}: {e.strerror}") from None
+        self._lock = threading.Lock()
+        self._last_sync = time.monotonic()
+        self.bytes_written = 0
+        self._write_all(RAW_MAGIC + json.dumps(header).encode() + b"\n")
+
+    def _write_all(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+        self.bytes_written += len(data)
+
+    def write(self, direction: int, data: bytes, host_time_ns: int) -> None:
+        with self._lock:
+            if self._fd < 0:
+                return
+            self._write_all(_RECORD.pack(direction, len(data), host_time_ns) + data)
+            now = time.monotonic()
+            if now - self._last_sync >= FSYNC_EVERY_S:
+                os.fsync(self._fd)
+                self._last_sync = now
+
+    def note(self, **fields) -> None:
+        self.write(DIR_NOTE, json.dumps(fields).encode(), time.time_ns())
+
+    def close(self) -> None:
+        with self._lock:
+            if self._fd >= 0:
+                os.fsync(self._fd)
+                os.close(self._fd)
+                self._fd = -1
+
+
+def read_raw(path: str | Path) -> tuple[dict, list[tuple[int, int, bytes]], int]:
+    """A capture file: (header, records as (direction, host_time_ns, data), bytes of a cut-off last record).
+
+    A last record cut short (the process was killed mid-write) keeps the bytes it has.
+    """
+    path = Path(path)
+    try:
+        blob = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such capture file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    if not blob.startswith(RAW_MAGIC):
+        raise InputError(f"{path}: not a capture file (it does not start with {RAW_MAGIC!r})")
+    end = blob.find(b"\n", len(RAW_MAGIC))
+    try:
+        header = json.loads(blob[len(RAW_MAGIC) : end])
+    except (ValueError, UnicodeDecodeError):
+        raise InputError(f"{path}: damaged capture header") from None
+    records = []
+    pos, n, cut = end + 1, len(blob), 0
+    while pos + _RECORD.size <= n:
+        direction, length, t_ns = _RECORD.unpack_from(blob, pos)
+        data = blob[pos + _RECORD.size : pos + _RECORD.size + length]
+        if len(data) < length:
+            cut = length - len(data)
+        records.append((direction, t_ns, data))
+        pos += _RECORD.size + length
+    return header, records, cut
+
+
+# ---- what the stream says ------------------------------------------------------------------------
+
+class LinkStats:
+    """Frames checked one by one: seq gaps, bad frames, time jumps; telemetry rows kept.
+
+    Used live (fed from the reader thread, for the progress line and the end
+    conditions) and again offline on the raw file, so what meta.json says is
+    what the file holds.
+
+    Parameters
+    ----------
+    duration_s : float, optional
+        Keep telemetry for this many device seconds from the first kept frame.
+    control_rate_hz : int
+        Tick rate (10 kHz).
+
+    Notes
+    -----
+    Lost frames are gaps in the seq numbers (every device frame has one).
+    A time jump is a tick step that the frames between cannot explain: with
+    no frame lost, the step must be one telemetry period; with k lost, a
+    multiple of it up to k + 1 periods. The jump is taken out of the time base
+    (the frames are consecutive, so the clock jumped, not the data) and
+    reported. Errors before the first good frame are the tail of a frame that
+    was cut when the port was opened, counted apart as sync errors. Once the
+    duration is complete, the frames still arriving (before STOP's ACK) are
+    checked for continuity but not counted: the faults describe the span kept.
+    """
+
+    def __init__(self, duration_s: float | None = None, control_rate_hz: int = P.CONTROL_RATE_HZ):
+        self.control_rate_hz = control_rate_hz
+        self.duration_ticks = round(duration_s * control_rate_hz) if duration_s else None
+        self.armed = True
+        self.start_seq: int | None = None
+        self.info: P.Info | None = None
+        self.decimation: int | None = None
+        self.frames = 0
+        self.other_frames = 0
+        self.bad_frames: collections.Counter = collections.Counter()
+        self.sync_errors = 0
+        self.lost_frames = 0
+        self.duplicates = 0
+        self.seq_restarts = 0
+        self.time_jumps = 0
+        self.device_overflows = 0
+        self.trimmed = 0
+        self.faults: list[dict] = []
+        self.fault_counts: collections.Counter = collections.Counter()
+        self.rows: list[tuple] = []
+        self.first_tick: int | None = None
+        self.last_tick: int | None = None
+        self.complete = False
+        self.finished = False
+        self.first_host_ns: int | None = None
+        self.last_host_ns: int | None = None
+        self._good_seen = False
+        self._prev_seq: int | None = None
+        self._prev_raw_tick: int | None = None
+        self._missing = 0  # frames lost since the previous telemetry frame
+
+    @property
+    def bad_total(self) -> int:
+        return sum(self.bad_frames.values())
+
+    @property
+    def telemetry_frames(self) -> int:
+        return len(self.rows)
+
+    @property
+    def device_span_s(self) -> float:
+        if self.first_tick is None:
+            return 0.0
+        return (self.last_tick - self.first_tick) / self.control_rate_hz
+
+    def arm_on(self, start_seq: int) -> None:
+        """Keep telemetry only after the ACK of the START with this seq."""
+        self.start_seq = start_seq
+        self.armed = False
+
+    def _fault(self, kind: str, host_ns: int, **fields) -> None:
+        self.fault_counts[kind] += 1
+        if len(self.faults) < MAX_FAULT_EVENTS:
+            t = (host_ns - self.first_host_ns) / 1e9 if self.first_host_ns is not None else 0.0
+            self.faults.append({"kind": kind, "host_time_s": round(t, 6), **fields})
+
+    def add_error(self, err: P.ProtocolError, host_ns: int) -> None:
+        if self.first_host_ns is None:
+            self.first_host_ns = host_ns
+        if not self._good_seen:
+            self.sync_errors += 1
+            return
+        if self.complete:  # past the captured span (frames before STOP's ACK): not part of the run
+            return
+        self.bad_frames[err.kind] += 1
+        self._fault("bad_frame", host_ns, error=err.kind, stream_offset=err.offset, detail=err.detail)
+
+    def add_frame(self, frame: P.Frame, host_ns: int) -> None:
+        if self.first_host_ns is None:
+            self.first_host_ns = host_ns
+        self.last_host_ns = host_ns
+        self._good_seen = True
+        if self._prev_seq is not None:
+            d = P.seq_diff(frame.seq, self._prev_seq)
+            if d == 0:
+                self.duplicates += 1
+                self._fault("duplicate", host_ns, seq=frame.seq)
+                return
+            if d >= P.SEQ_MODULO // 2:  # far backwards: the device restarted its numbering
+                self.seq_restarts += 1
+                self._fault("seq_restart", host_ns, seq_before=self._prev_seq, seq_after=frame.seq)
+            elif d > 1 and not self.complete:
+                self.lost_frames += d - 1
+                self._missing += d - 1
+                self._fault("lost_frames", host_ns, after_seq=self._prev_seq, count=d - 1)
+        self._prev_seq = frame.seq
+        self.frames += 1
+        msg = frame.message
+        kind = type(msg)
+        if kind is not P.Telemetry:
+            self.other_frames += 1
+            if kind is P.Info:
+                self.info = msg
+                if msg.telemetry_rate_hz and self.control_rate_hz % msg.telemetry_rate_hz == 0:
+                    self.decimation = self.control_rate_hz // msg.telemetry_rate_hz
+            elif kind is P.Ack and not self.armed and msg.acked_msg_id == P.START and msg.acked_seq == self.start_seq:
+                self.armed = True
+                self._prev_raw_tick = None  # a new run: its ticks start again
+                self._missing = 0
+            return
+        if not self.armed:
+            return
+        if self.complete:
+            self.trimmed += 1
+            return
+        tick = msg.tick
+        if self._prev_raw_tick is None:
+            corrected = tick
+            self.first_tick = tick
+        else:
+            step = ((tick - self._prev_raw_tick + (1 << 31)) % (1 << 32)) - (1 << 31)
+            if self.decimation is None:  # no INFO: take the first clean step as the telemetry period
+                self.decimation = step if step > 0 and self._missing == 0 else None
+            decim = self.decimation or step
+            consistent = step > 0 and decim > 0 and step % decim == 0 and step // decim <= self._missing + 1
+            if consistent:
+                corrected = self.last_tick + step
+            else:
+                expected = decim * (self._missing + 1)
+                corrected = self.last_tick + expected
+                self.time_jumps += 1
+                self._fault("time_jump", host_ns, seq=frame.seq, tick_before=self._prev_raw_tick, tick_after=tick,
+                            jump_ticks=step - expected, jump_s=(step - expected) / self.control_rate_hz)
+        self._prev_raw_tick = tick
+        self._missing = 0
+        if msg.status & P.ST_TX_OVERFLOW:
+            self.device_overflows += 1
+            self._fault("device_overflow", host_ns, seq=frame.seq)
+        if self.duration_ticks is not None and corrected - self.first_tick >= self.duration_ticks:
+            self.trimmed += 1
+            self.complete = True
+            return
+        self.last_tick = corrected
+        self.rows.append((frame.seq, tick, corrected, *msg[1:], host_ns))
+        if self.duration_ticks is not None and corrected - self.first_tick >= self.duration_ticks - (self.decimation or 1):
+            self.complete = True
+        if msg.status & P.ST_DONE and not msg.status & P.ST_RUNNING:
+            self.finished = True
+
+
+def analyse(header: dict, records: list, duration_s: float | None = None) -> tuple[LinkStats, int]:
+    """Decode a capture's records again: (LinkStats, bytes of an unfinished frame at the end)."""
+    stats = LinkStats(duration_s if duration_s is not None else header.get("duration_s"))
+    decoder = P.StreamDecoder()
+    for direction, t_ns, data in records:
+        if direction == DIR_NOTE:
+            try:
+                note = json.loads(data)
+            except (ValueError, UnicodeDecodeError):
+                continue
+            if "start_seq" in note:
+                stats.arm_on(int(note["start_seq"]))
+            continue
+        if direction != DIR_RX:
+            continue
+        for item in decoder.feed(data):
+            if isinstance(item, P.ProtocolError):
+                stats.add_error(item, t_ns)
+            else:
+                stats.add_frame(item, t_ns)
+    return stats, decoder.pending_bytes
+
+
+def notes(records: list) -> dict:
+    """The capture's notes merged (later ones win)."""
+    out: dict = {}
+    for direction, _, data in records:
+        if direction == DIR_NOTE:
+            try:
+                out.update(json.loads(data))
+            except (ValueError, UnicodeDecodeError):
+                pass
+    return out
+
+
+def estimate_drift_ppm(host_s: np.ndarray, device_s: np.ndarray) -> float | None:
+    """The device clock's rate error against the host's, in ppm (positive: the device runs fast).
+
+    Arrival times are late by a variable delay (USB polling, scheduling) and
+    never early, so the earliest arrival in each of DRIFT_WINDOWS windows is
+    the best estimate of the true offset there; the slope through those
+    (Theil-Sen, robust to a few windows lifted by a stall) gives the rate.
+    None for a capture shorter than DRIFT_MIN_SPAN_S.
+    """
+    if len(host_s) < 2 * DRIFT_WINDOWS or host_s[-1] - host_s[0] < DRIFT_MIN_SPAN_S:
+        return None
+    offset = host_s - device_s
+    edges = np.linspace(host_s[0], host_s[-1], DRIFT_WINDOWS + 1)
+    xs, ys = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = np.flatnonzero((host_s >= lo) & (host_s <= hi))
+        if sel.size:
+            k = sel[np.argmin(offset[sel])]
+            xs.append(host_s[k])
+            ys.append(offset[k])
+    if len(xs) < 3:
+        return None
+    # Theil-Sen (median of the pairwise slopes): a stall of either side lifts a
+    # few windows' minima, and must not tilt the line.
+    x, y = np.asarray(xs), np.asarray(ys)
+    i, j = np.triu_indices(len(x), k=1)
+    slope = float(np.median((y[j] - y[i]) / (x[j] - x[i])))
+    # offset = host - device = -drift * host + c
+    return float(-slope * 1e6)
+
+
+# ---- the run folder -----------------------------------------------------------------------------
+
+def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cut_bytes: int, profile=None,
+              imu_params: imu.ImuParams | None = None, axis: str = "pitch", T_BS: np.ndarray | None = None,
+              drift_limit_ppm: float = 1000.0):
+    """The run folder's content from an analysed capture: (meta, trace, telemetry, imu_log, profile columns)."""
+    rate = stats.control_rate_hz
+    rows = stats.rows
+    cols = list(zip(*rows)) if rows else [()] * 14
+    seq, tick_raw, tick, step, enc, cmd = (np.asarray(c, dtype=float) for c in cols[:6])
+    counts = np.asarray(cols[6:12], dtype=np.int64).T.reshape(-1, 6)
+    status = np.asarray(cols[12], dtype=np.int64)
+    host_ns = np.asarray(cols[13], dtype=np.int64)
+    info = stats.info
+    time_s = tick / rate
+    bits = info.encoder_bits if info is not None else 14
+    step_index = np.where(step == 0xFFFF, np.nan, step)
+    trace = {"time_s": time_s, "step_index": step_index, "encoder_rad": hwrun.encoder_rad(enc.astype(np.int64), bits),
+             "command": cmd}
+    profile_columns = None
+    if profile is not None:
+        table32 = np.asarray(profile.angle_rad, dtype=np.float32).astype(float)
+        valid = np.isfinite(step_index) & (step_index < len(table32))
+        target = np.full(len(time_s), np.nan)
+        target[valid] = table32[step_index[valid].astype(int)]
+        trace["target_rad"] = target
+        trace["reference_rad"] = np.interp(time_s, profile.time_s, profile.angle_rad, left=np.nan, right=np.nan)
+        profile_columns = profile.columns()
+    telemetry = {"seq": seq.astype(np.int64), "tick": tick_raw.astype(np.int64), "time_s": time_s,
+                 "step_index": step.astype(np.int64), "encoder_count": enc.astype(np.int64), "command": cmd,
+                 **{f"{n}_count": counts[:, i] for i, n in enumerate(("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"))},
+                 "status": status, "host_time_ns": host_ns}
+
+    params = imu_params if imu_params is not None else imu.load_imu()
+    if info is not None:
+        params = dataclasses.replace(params, gyro_range_dps=info.gyro_range_dps, accel_range_g=info.accel_range_g,
+                                         odr_hz=float(info.odr_hz), gyro_bandwidth_hz=float(info.gyro_bandwidth_hz),
+                                         accel_bandwidth_hz=float(info.odr_hz) / max(info.accel_bandwidth_divisor, 1))
+    fresh = (status & P.ST_IMU_FRESH).astype(bool) & ~(status & P.ST_IMU_ERROR).astype(bool)
+    imu_log = None
+    if fresh.any():
+        ranges = np.array([P.status_ranges(int(s)) for s in status[fresh]])
+        full = params.full_scale_counts
+        scale = np.column_stack([np.radians(ranges[:, 0]) / full] * 3 + [ranges[:, 1] * imu.STANDARD_GRAVITY_M_S2 / full] * 3)
+        raw = counts[fresh]
+        imu_log = hwrun.ImuLog(np.rint(time_s[fresh] * 1e9).astype(np.int64), raw * scale, raw, params,
+                               T_BS if T_BS is not None else np.eye(4))
+
+    time_scale = float(info.time_scale) if info is not None and info.time_scale > 0 else 1.0
+    drift = estimate_drift_ppm((host_ns - host_ns[0]) / 1e9, (tick - tick[0]) / rate / time_scale) if rows else None
+    if drift is not None and abs(drift) > drift_limit_ppm:
+        stats._fault("clock_drift", int(host_ns[-1]), drift_ppm=round(drift, 1), limit_ppm=drift_limit_ppm)
+    end_notes = notes(records)
+    end = end_notes.get("end", "unknown (no end note: the capture process was killed?)")
+    if tail_bytes or cut_bytes:
+        stats._fault("truncated_frame", int(host_ns[-1]) if rows else 0, bytes=tail_bytes + cut_bytes)
+    if end == "disconnected":
+        stats._fault("disconnect", int(host_ns[-1]) if rows else 0, detail=end_notes.get("detail", ""),
+                     last_good_seq=int(seq[-1]) if rows else None)
+    started = header.get("started_utc")
+    capture = {
+        "raw_file": "raw.cap",
+        "port": header.get("port"),
+        "started_utc": started,
+        "duration_requested_s": header.get("duration_s"),
+        "device_duration_s": round((tick[-1] - tick[0]) / rate + (stats.decimation or 0) / rate, 6) if rows else 0.0,
+        "host_duration_s": round((host_ns[-1] - host_ns[0]) / 1e9, 6) if rows else 0.0,
+        "end": end,
+        "frames": stats.frames,
+        "telemetry_frames": len(rows),
+        "other_frames": stats.other_frames,
+        "trimmed_frames": stats.trimmed,
+        "bad_frames": stats.bad_total,
+        "bad_frames_by_kind": dict(stats.bad_frames),
+        "sync_errors": stats.sync_errors,
+        "lost_frames": stats.lost_frames,
+        "duplicate_frames": stats.duplicates,
+        "seq_restarts": stats.seq_restarts,
+        "time_jumps": stats.time_jumps,
+        "device_overflows": stats.device_overflows,
+        "truncated_tail_bytes": tail_bytes + cut_bytes,
+        "clock": {"drift_ppm": None if drift is None else round(drift, 1), "time_scale": time_scale,
+                  "drift_limit_ppm": drift_limit_ppm},
+        "retries": end_notes.get("retries"),
+        "last_good_seq": int(seq[-1]) if rows else None,
+        "imu_samples": int(fresh.sum()),
+    }
+    meta = {
+        "source": "hardware",
+        "axis": axis,
+        "profile": header.get("profile"),
+        "seed": header.get("seed"),
+        "control_rate_hz": rate,
+        "trace_rate_hz": rate // stats.decimation if stats.decimation else None,
+        "device": info._asdict() if info is not None else None,
+        "capture": capture,
+        "fault_counts": dict(stats.fault_counts),
+        "faults": stats.faults,
+        "faults_listed_max": MAX_FAULT_EVENTS,
+        "imu": {"params": dataclasses.asdict(params) if imu_log is not None else None},
+        "versions": runs.versions(),
+        "git_revision": runs.git_revision(),
+    }
+    return meta, trace, telemetry, imu_log, profile_columns
+
+
+def convert(raw_path: str | Path, out: str | Path, duration_s: float | None = None, profile=None,
+            imu_params_path=None, mount_path=None, axis: str | None = None, drift_limit_ppm: float = 1000.0):
+    """Decode a capture file into a run folder; returns (meta, stats)."""
+    header, records, cut = read_raw(raw_path)
+    stats, tail = analyse(header, records, duration_s)
+    axis = axis or header.get("axis") or "pitch"
+    meta, trace, telemetry, imu_log, profile_columns = build_run(
+        stats, header, records, tail, cut, profile=profile, imu_params=imu.load_imu(imu_params_path), axis=axis,
+        T_BS=hwrun.nominal_T_BS(axis, mount_path), drift_limit_ppm=drift_limit_ppm)
+    hwrun.write_hardware_run(out, meta, trace, profile_columns, telemetry, imu_log, copy_files={"raw.cap": Path(raw_path)})
+    return meta, stats
+
+
+# ---- command line -------------------------------------------------------------------------------
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="tools/capture.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--port", default=None, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
+    parser.add_argument("--out", required=True, help="run folder to write")
+    parser.add_argument("--duration", type=float, default=None, help="device seconds of telemetry to keep (default: until the run ends)")
+    parser.add_argument("--start", action="store_true", help="send START (and STOP at the end) instead of only listening")
+    parser.add_argument("--loop", action="store_true", help="with --start: loop the profile")
+    parser.add_argument("--profile", default=None, help="the profile uploaded (as for tools/upload.py), for reference_rad, target_rad and profile.csv")
+    parser.add_argument("--axis", default="pitch", help="pitch or roll: the profile's axis and the IMU mounting (default pitch)")
+    parser.add_argument("--profile-duration", type=float, default=None, help="seconds of a named profile (as upload's --duration)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of a named irregular profile (default 0)")
+    parser.add_argument("--raw", default=None, help="raw capture file (default OUT.cap beside the run folder)")
+    parser.add_argument("--from-raw", default=None, help="convert this capture file instead of capturing")
+    parser.add_argument("--idle-timeout", type=float, default=5.0, help="end when nothing arrives for this many seconds (default 5)")
+    parser.add_argument("--drift-limit-ppm", type=float, default=1000.0, help="report a clock-drift fault beyond this (default 1000)")
+    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, help=f"seconds to wait for each reply (default {DEFAULT_TIMEOUT_S})")
+    parser.add_argument("--retries", type=int, default=DEFAULT_RETRIES, help=f"resends of an unanswered command (default {DEFAULT_RETRIES})")
+    parser.add_argument("--imu-params", default=None, help="MAX21100 TOML for the count scale and sensor.yaml (default assets/params/imu.toml)")
+    parser.add_argument("--mount-params", default=None, help="mount TOML for T_BS (default assets/params/mount.toml)")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    return parser.parse_args(argv)
+
+
+def _load_profile(a):
+    if a.profile is None:
+        return None
+    from twin.run import build_profile
+
+    return build_profile(a.profile, a.axis, a.profile_duration, a.seed)
+
+
+class Progress:
+    """The progress line: one updating line on a terminal, else a line every 5 s."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._last_print = 0.0
+        self._rate_mark = (time.monotonic(), 0)
+        self.rate_hz = 0.0
+
+    def show(self, stats: LinkStats, final: bool = False) -> None:
+        now = time.monotonic()
+        t0, n0 = self._rate_mark
+        if now - t0 >= 1.0:
+            self.rate_hz = (stats.telemetry_frames - n0) / (now - t0)
+            self._rate_mark = (now, stats.telemetry_frames)
+        if self.quiet or (not self.tty and not final and now - self._last_print < 5.0):
+            return
+        self._last_print = now
+        line = (f"capture: {stats.device_span_s:7.2f} s  {stats.telemetry_frames} frames  {self.rate_hz:6.0f} /s  "
+                f"crc/bad {stats.bad_total}  dropped {stats.lost_frames}  time jumps {stats.time_jumps}")
+        if self.tty:
+            print("\r" + line, end="\n" if final else "", file=sys.stderr, flush=True)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+
+def check_args(a) -> None:
+    if a.duration is not None and not (math.isfinite(a.duration) and a.duration > 0):
+        raise InputError(f"--duration must be a positive number of seconds, got {a.duration}")
+    if not a.idle_timeout > 0:
+        raise InputError("--idle-timeout must be positive")
+    if not a.timeout > 0 or a.retries < 0:
+        raise InputError("--timeout must be positive and --retries not negative")
+    if a.from_raw is None and a.port is None:
+        raise InputError("give --port PORT to capture, or --from-raw FILE to convert")
+    if a.loop and not a.start:
+        raise InputError("--loop needs --start")
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    check_args(a)
+    from twin.ship import check_axis
+
+    check_axis(a.axis)
+    out = Path(a.out)
+    prof = _load_profile(a)
+    imu.load_imu(a.imu_params)  # refuse a bad file before touching the port
+    if a.from_raw is not None:
+        meta, stats = convert(a.from_raw, out, a.duration, prof, a.imu_params, a.mount_params, a.axis, a.drift_limit_ppm)
+        report(out, meta)
+        return 0
+    raw_path = Path(a.raw) if a.raw else out.with_name(out.name + ".cap")
+    port = open_port(a.port)
+    try:
+        port.reset_input_buffer()  # bytes from before this capture are not part of it
+    except Exception:  # noqa: BLE001 - URLs without an input buffer (socket://) have nothing to flush
+        pass
+    header = {"port": a.port, "duration_s": a.duration, "profile": a.profile, "axis": a.axis, "seed": a.seed,
+              "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds"),
+              "host": "twin.capture", "protocol_version": P.PROTOCOL_VERSION}
+    writer = RawWriter(raw_path, header)
+    stats = LinkStats(a.duration)
+    client = DeviceClient(port, on_raw=lambda d, t: writer.write(DIR_RX, d, t), on_frame=stats.add_frame,
+                          on_error=stats.add_error, timeout_s=a.timeout, retries=a.retries)
+    client.on_sent = lambda f, t: writer.write(DIR_TX, f, t)
+    progress = Progress(a.quiet)
+    end, detail, started, code = "duration", "", False, 0
+    try:
+        try:
+            client.info()
+        except DeviceRefused as e:
+            writer.note(warning=str(e))
+        except LinkError as e:
+            if a.start or not client.connected:
+                raise
+            writer.note(warning=f"no INFO: {e}")
+        if a.start:
+            seq = client.next_seq()
+            writer.note(start_seq=seq)
+            stats.arm_on(seq)
+            client.start(a.loop, seq=seq)
+            started = True
+        while True:
+            client.protocol.lost.wait(0.1)
+            progress.show(stats)
+            if not client.connected:
+                end, detail, code = "disconnected", str(client.protocol.lost_reason or "port closed"), EXIT_CUT_SHORT
+                break
+            if stats.complete:
+                end = "duration"
+                break
+            if stats.finished and not a.loop:
+                end = "finished"
+                break
+            if time.monotonic() - client.protocol.last_rx_monotonic > a.idle_timeout:
+                end, detail, code = "silent", f"nothing received for {a.idle_timeout:g} s", EXIT_CUT_SHORT
+                break
+    except KeyboardInterrupt:
+        end = "interrupted"
+    except LinkError as e:
+        end, detail, code = "device_error", str(e), EXIT_DEVICE
+    finally:
+        if started and client.connected:
+            try:
+                client.stop()
+            except LinkError:
+                pass
+        retries = client.retries_used
+        client.close()
+        writer.note(end=end, detail=detail, retries=retries)
+        writer.close()
+    progress.show(stats, final=True)
+    if code == EXIT_DEVICE and stats.telemetry_frames == 0:
+        print(f"capture: {detail}; the raw capture is in {raw_path}", file=sys.stderr)
+        return code
+    meta, stats = convert(raw_path, out, a.duration, prof, a.imu_params, a.mount_params, a.axis, a.drift_limit_ppm)
+    raw_path.unlink()  # it now lives in the run folder as raw.cap
+    report(out, meta)
+    if end == "disconnected":
+        print(f"capture: the device disconnected ({detail}) after {meta['capture']['device_duration_s']:.3f} s of "
+              f"device time; {out} holds the {meta['capture']['telemetry_frames']} frames received, up to the last "
+              f"good one (seq {meta['capture']['last_good_seq']})", file=sys.stderr)
+    elif end == "silent":
+        print(f"capture: the device went silent ({detail}); {out} holds what was received", file=sys.stderr)
+    elif code == EXIT_DEVICE:
+        print(f"capture: {detail}", file=sys.stderr)
+    return code
+
+
+def report(out: Path, meta: dict) -> None:
+    c = meta["capture"]
+    print(f"wrote {out}  ({c['telemetry_frames']} telemetry frames over {c['device_duration_s']:.3f} s of device time, "
+          f"end: {c['end']})")
+    counts = meta["fault_counts"]
+    if counts:
+        print("faults seen: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    else:
+        print("faults seen: none")
+    drift = c["clock"]["drift_ppm"]
+    if drift is not None:
+        print(f"device clock against the host: {drift:+.0f} ppm")
+
+
+if __name__ == "__main__":
+    from twin.cli import run_main
+
+    raise SystemExit(run_main(main))

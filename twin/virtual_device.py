@@ -1,0 +1,743 @@
+"""The virtual device: the twin speaking the protocol on a pseudo-terminal, as the rig would over USB.
+
+    python tools/virtual_device.py                       # prints "virtual device on /dev/pts/N"
+    python tools/virtual_device.py --speed 4 --record sent.csv --drop-every 500
+
+It opens a pty, prints the path of its serial end (the host opens that path,
+or the --link symlink, like any serial port), and then behaves as the
+STM32F405 does (firmware/PROTOCOL.md): it answers the commands through
+:class:`twin.device.DeviceCore`, runs the twin's closed loop (MuJoCo plant with
+the <dcmotor>, AS5048A encoder, sequence controller, MAX21100 model) in real
+time, or --speed times faster, and streams telemetry at the configured rate
+while a profile runs.
+
+Faults, on request (command-line flags, or INJECT_FAULT frames at run time):
+corrupted bytes (one byte of a frame replaced), dropped frames (their seq
+numbers used up, as a lost USB packet would), a disconnect mid-stream (the
+port closes after half a frame), clock drift (the device's clock runs fast or
+slow against the host's) and a time offset (the tick counter jumps). --record
+writes every frame the device produced, with the fault applied to it, so tests
+can check the host against what was really sent.
+
+The loop runs in 10 ms chunks (one table step): commands take effect at the
+next chunk boundary, and the output is written between chunks without
+blocking; what the host does not read waits in a bounded queue (frames beyond
+it are dropped and flagged ST_TX_OVERFLOW, as the firmware's USB queue would).
+While idle with the rotor at rest, MuJoCo is not stepped (nothing moves) and
+only the IMU model runs, so a waiting device costs about 2 % of a core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import dataclasses
+import fcntl
+import math
+import os
+import select
+import signal
+import struct
+import sys
+import termios
+import time
+import tty
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from twin import imu, plant, simulate
+from twin import protocol as P
+from twin.controller import SequenceController, load_controller
+from twin.device import Action, DeviceCore
+from twin.encoder import Encoder, load_encoder
+from twin.errors import InputError
+
+CHUNK_CYCLES = 100  # 10 ms of control cycles per loop iteration: one table step
+IDLE_CHUNK_CYCLES = 2000  # idle, the rotor at rest: 200 ms at a time, so a waiting device costs ~1 % CPU
+MAX_COAST_CYCLES = 100_000  # 10 s per IMU call at most
+REST_RATE_RAD_S = 1e-9  # slower than this the rotor is at rest (the bridge at 0 V brakes it in ~5 ms)
+MAX_CHUNKS_PER_ROUND = 10  # catch up at most 100 ms before looking at the port again
+OUT_QUEUE_LIMIT_BYTES = 1 << 20  # ~30 s of 1 kHz telemetry waiting for a slow host
+DRAIN_TIMEOUT_S = 10.0  # how long a disconnect waits for the host to read what was sent
+DRAIN_SETTLE_S = 0.1  # after the last write, for the kernel to hand the bytes to the serial end
+NO_STEP = 0xFFFF  # step_index while no profile runs
+RECORD_COLUMNS = ("index", "seq", "msg_id", "tick", "cycle", "step_index", "encoder_count", "command",
+                  "gyro_x_count", "gyro_y_count", "gyro_z_count", "accel_x_count", "accel_y_count",
+                  "accel_z_count", "status", "fault")
+
+
+class TwinLoop:
+    """The twin's closed loop, advanced chunk by chunk: plant, encoder, controller and IMU.
+
+    One control cycle is one mj_step, as in twin.simulate.run_loop (same order
+    of operations: encoder read, controller step, volts held over the step,
+    sensordata after the step is the reading at the cycle's time).
+
+    Parameters
+    ----------
+    axis : {'pitch', 'roll'}
+        IMU mounting.
+    motor, mount : MotorParams, MountParams
+        Plant parameters.
+    encoder_params : EncoderParams
+        AS5048A model.
+    imu_params : ImuParams
+        MAX21100 settings and error model.
+    seed : int
+        Seed of the encoder's and the IMU's random draws.
+
+    Attributes
+    ----------
+    cycle : int
+        Control cycles run since power-on.
+    controller : SequenceController or None
+        The running controller, None while stopped.
+    """
+
+    def __init__(self, axis: str, motor, mount, encoder_params, imu_params: imu.ImuParams, seed: int = 0):
+        self.model = plant.build_model(axis, motor, mount)
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, self.data)
+        slices = simulate.sensor_slices(self.model)
+        self._gyro, self._accel = slices["gyro"], slices["accel"]
+        encoder_seed, self._imu_seeds = np.random.SeedSequence(seed).spawn(2)
+        self.encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
+        self._n_counts = encoder_params.counts_per_rev
+        self._step_rad = encoder_params.step_rad
+        self.gain_v_per_unit = motor.driver_gain_v_per_unit
+        self.cycle = 0
+        self.controller: SequenceController | None = None
+        self.last_step = NO_STEP  # step_index once a run has ended: the step it ended on
+        self._imu_params = imu_params
+        self._new_imu(imu_params)
+
+    def _new_imu(self, params: imu.ImuParams) -> None:
+        # A fresh child stream per (re)configuration keeps every draw seeded.
+        self.imu = imu.Max21100(params, np.random.default_rng(self._imu_seeds.spawn(1)[0]),
+                                input_rate_hz=P.CONTROL_RATE_HZ)
+        self._imu_times = np.array([-np.inf])
+        self._imu_raw = np.zeros((1, 6), dtype=np.int16)
+        self.imu_samples = 0  # samples produced since the (re)configuration
+        self._imu_first_index = 0  # global sample index of _imu_times[0]
+
+    def set_imu(self, params: imu.ImuParams) -> None:
+        """Reconfigure the MAX21100 (range, ODR, bandwidth) from the next cycle on."""
+        self._imu_params = params
+        self._new_imu(params)
+
+    def start(self, controller_params, table_rad, loop: bool) -> None:
+        """A new run of the sequence controller over the table, from the next cycle."""
+        self.controller = SequenceController(controller_params, np.asarray(table_rad, dtype=float), loop=loop)
+
+    def stop(self) -> None:
+        """Controller off: the bridge's output goes to 0 V (the motor brakes on its back-EMF)."""
+        if self.controller is not None:
+            self.last_step = self.controller.cs
+        self.controller = None
+        self.data.ctrl[0] = 0.0
+
+    def at_rest(self) -> bool:
+        """No controller, no drive, and the rotor stopped: the physics has nothing to do."""
+        return self.controller is None and self.data.ctrl[0] == 0.0 and abs(self.data.qvel[0]) < REST_RATE_RAD_S
+
+    def coast(self, n: int) -> None:
+        """n cycles at rest without stepping MuJoCo: the sensors read what they read now.
+
+        The IMU model still runs (its noise and bias processes go on), so a
+        run after a pause sees the same sensor as one without it.
+        """
+        sens = np.broadcast_to(self.data.sensordata, (n, self.model.nsensordata))
+        self._attach_imu([], self.cycle, n, sens)
+        self.cycle += n
+
+    def run_chunk(self, n: int, sample_every: int, origin_cycle: int) -> tuple[list, bool]:
+        """Run n cycles, sampling at cycles where (cycle - origin_cycle) % sample_every == 0.
+
+        Returns
+        -------
+        rows : list of tuple
+            Per sample: (cycle, encoder_count, command, step_index, running,
+            saturated_since_previous_sample, slip, imu_index, six counts).
+        finished : bool
+            The controller reached the end of its profile in this chunk.
+        """
+        model, data = self.model, self.data
+        qpos, ctrl, sd = data.qpos, data.ctrl, data.sensordata
+        counts, mj_step = self.encoder.counts, mujoco.mj_step
+        n_counts, half, step_rad, gain = self._n_counts, self._n_counts // 2, self._step_rad, self.gain_v_per_unit
+        ctl = self.controller
+        cstep = ctl.step if ctl is not None else None
+        sens = np.empty((n, model.nsensordata))
+        rows = []
+        finished = False
+        first = self.cycle
+        phase = (first - origin_cycle) % sample_every
+        next_sample = 0 if phase == 0 else sample_every - phase
+        sat_seen = ctl.saturated_cycles if ctl is not None else 0
+        for i in range(n):
+            c = counts(qpos[0])
+            if cstep is not None:
+                mc = cstep((c - n_counts if c >= half else c) * step_rad)
+                ctrl[0] = mc * gain
+            else:
+                mc = 0.0
+            if i == next_sample:
+                if ctl is not None:
+                    sat = ctl.saturated_cycles
+                    rows.append([first + i, c, mc, ctl.cs, cstep is not None, sat > sat_seen, ctl.slip_cycles > 0])
+                    sat_seen = sat
+                else:
+                    rows.append([first + i, c, mc, self.last_step, False, False, False])
+                next_sample += sample_every
+            if cstep is not None and ctl.done:
+                # The last step's time has passed: motor off from the next cycle (deviation 7).
+                cstep, finished = None, True
+                ctrl[0] = 0.0
+            mj_step(model, data)
+            sens[i] = sd
+        self.cycle = first + n
+        if finished:
+            self.last_step = ctl.cs
+            self.controller = None
+        self._attach_imu(rows, first, n, sens)
+        return rows, finished
+
+    def _attach_imu(self, rows: list, first: int, n: int, sens: np.ndarray) -> None:
+        """Append to each row the latest MAX21100 sample at or before its cycle."""
+        t = (first + np.arange(n)) / P.CONTROL_RATE_HZ
+        samples = self.imu.process(t, sens[:, self._gyro], sens[:, self._accel])
+        if len(samples):
+            # Keep the previous last sample in front: a row before this chunk's first sample uses it.
+            self._imu_first_index += len(self._imu_times) - 1
+            self._imu_times = np.concatenate((self._imu_times[-1:], samples.time_s))
+            self._imu_raw = np.concatenate((self._imu_raw[-1:], samples.raw))
+            self.imu_samples += len(samples)
+        if not rows:
+            return
+        row_t = np.array([r[0] for r in rows]) / P.CONTROL_RATE_HZ
+        # A sample at exactly the row's time is in it (equal doubles, see Max21100.process).
+        j = np.searchsorted(self._imu_times, row_t + 1e-12, side="right") - 1
+        for r, k in zip(rows, j.tolist()):
+            r.append(self._imu_first_index + k if k > 0 or np.isfinite(self._imu_times[0]) else -1)
+            r.extend(self._imu_raw[max(k, 0)].tolist())
+
+
+@dataclasses.dataclass
+class FaultPlan:
+    """Faults to inject: periodic or random per frame, and timed events in a run.
+
+    Parameters
+    ----------
+    corrupt_every, drop_every : int
+        Corrupt / drop every N-th frame sent (0: never). Frame indices count
+        from power-on, all frame types.
+    corrupt_prob, drop_prob : float
+        Or at random, with this probability per frame.
+    lose_commands_every : int
+        Ignore every N-th command frame received, as if lost on the way in.
+    disconnect_after_s : float or None
+        Device seconds after START at which the port goes away.
+    clock_drift_ppm : float
+        The device clock's rate error against the host's (positive: fast).
+    time_offset_s : float
+        Jump of the tick counter, applied once, time_offset_at_s device seconds after START.
+    seed : int
+        Seed of the random choices (which frames, which byte, which value).
+    """
+
+    corrupt_every: int = 0
+    drop_every: int = 0
+    corrupt_prob: float = 0.0
+    drop_prob: float = 0.0
+    lose_commands_every: int = 0
+    disconnect_after_s: float | None = None
+    clock_drift_ppm: float = 0.0
+    time_offset_s: float = 0.0
+    time_offset_at_s: float = 1.0
+    seed: int = 0
+
+
+class Record:
+    """The device's own account of every frame it produced (CSV, flushed every loop round)."""
+
+    def __init__(self, path: str | Path | None):
+        self._f = open(path, "w", newline="") if path else None  # noqa: SIM115 - closed in close()
+        self._w = csv.writer(self._f) if self._f else None
+        if self._w:
+            self._w.writerow(RECORD_COLUMNS)
+
+    def add(self, index: int, seq: int, msg: tuple, fault: str, cycle: int | None = None) -> None:
+        if self._w is None:
+            return
+        msg_id = P.MESSAGE_IDS[type(msg)]
+        if msg_id == P.TELEMETRY:
+            self._w.writerow((index, seq, msg_id, msg.tick, cycle, msg.step_index, msg.encoder_count,
+                              repr(msg.command), *msg[4:10], msg.status, fault))
+        else:
+            self._w.writerow((index, seq, msg_id) + ("",) * (len(RECORD_COLUMNS) - 4) + (fault,))
+
+    def flush(self) -> None:
+        if self._f:
+            self._f.flush()
+
+    def close(self) -> None:
+        if self._f:
+            self._f.close()
+            self._f = None
+            self._w = None
+
+
+class PtyPort:
+    """The device's end of a pseudo-terminal: non-blocking writes through a bounded queue.
+
+    The device keeps the serial end open itself, so the host may close and
+    reopen it (upload, then capture) without the device seeing a hang-up.
+    """
+
+    def __init__(self, link: str | Path | None = None):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)  # raw bytes both ways: no echo, no line editing, no CR/LF mapping
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.link = Path(link) if link else None
+        if self.link:
+            if self.link.is_symlink() or self.link.exists():
+                self.link.unlink()
+            self.link.symlink_to(self.path)
+        self.queue: collections.deque[bytes] = collections.deque()
+        self.queued_bytes = 0
+        self.last_send = 0.0
+        self.closed = False
+
+    def read(self) -> bytes:
+        try:
+            return os.read(self.master, 65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:  # EIO: no reader has opened the serial end yet
+            return b""
+
+    def send(self, data: bytes) -> None:
+        self.queue.append(data)
+        self.queued_bytes += len(data)
+
+    def flush(self) -> None:
+        """Write as much of the queue as the pty takes now."""
+        while self.queue:
+            head = self.queue[0]
+            try:
+                n = os.write(self.master, head)
+            except (BlockingIOError, InterruptedError):
+                return
+            self.queued_bytes -= n
+            self.last_send = time.monotonic()
+            if n < len(head):
+                self.queue[0] = head[n:]
+                return
+            self.queue.popleft()
+
+    def unread_bytes(self) -> int:
+        """Bytes written into the pty that the host has not read yet."""
+        buf = fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0")
+        return struct.unpack("i", buf)[0]
+
+    def drain(self, timeout_s: float) -> bool:
+        """Wait until the host has read everything sent; False on timeout.
+
+        The kernel moves bytes from the master to the serial end's buffer
+        asynchronously, so an empty buffer right after a write proves nothing:
+        the check also waits DRAIN_SETTLE_S after the last write.
+        """
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.flush()
+            settled = time.monotonic() - self.last_send >= DRAIN_SETTLE_S
+            if not self.queue and settled and self.unread_bytes() == 0:
+                return True
+            time.sleep(0.002)
+        return False
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link and self.link.is_symlink():
+            self.link.unlink()
+
+
+class VirtualDevice:
+    """The device: DeviceCore answering commands, TwinLoop running, telemetry out, faults in.
+
+    Parameters
+    ----------
+    core : DeviceCore
+        Command handling and settings.
+    loop : TwinLoop
+        The simulated rig.
+    port : PtyPort
+        Where the frames go.
+    faults : FaultPlan
+        Faults to inject.
+    record : Record
+        The account of every frame produced.
+    speed : float
+        Device seconds per wall-clock second.
+    """
+
+    def __init__(self, core: DeviceCore, loop: TwinLoop, port: PtyPort, faults: FaultPlan, record: Record,
+                 speed: float = 1.0, log=None):
+        self.core, self.loop, self.port, self.faults, self.record = core, loop, port, faults, record
+        self.speed = float(speed)
+        self.log = log or (lambda msg: None)
+        self._rng = np.random.default_rng(faults.seed)
+        self.seq = int(self._rng.integers(P.SEQ_MODULO))  # where the seq starts is arbitrary
+        self.frames_produced = 0
+        self._rx = b""
+        self._commands_received = 0
+        self._pending_corrupt = 0
+        self._pending_drop = 0
+        self._overflow = False
+        self.start_cycle = 0  # cycle of tick 0
+        self.tick_offset = 0  # added to the tick by a time-offset fault
+        self._offset_done = True
+        self._final_frame = False
+        self._last_imu_index = -1
+        self._drift_ppm = faults.clock_drift_ppm
+        self._anchor()
+        self.alive = True
+        self.disconnected = False
+        self.counts = collections.Counter()
+
+    # ---- time ---------------------------------------------------------------------------
+
+    def _anchor(self) -> None:
+        # Pacing restarts from now whenever the clock rate changes.
+        self._wall0 = time.monotonic()
+        self._cycle0 = self.loop.cycle
+        self._rate = P.CONTROL_RATE_HZ * self.speed * (1.0 + self._drift_ppm * 1e-6)
+
+    def due_cycle(self) -> int:
+        return self._cycle0 + int((time.monotonic() - self._wall0) * self._rate)
+
+    def run_time_s(self) -> float:
+        """Device seconds since the last START."""
+        return (self.loop.cycle - self.start_cycle) / P.CONTROL_RATE_HZ
+
+    # ---- frames out ---------------------------------------------------------------------------
+
+    def emit(self, msg: tuple, cycle: int | None = None, droppable: bool = False) -> None:
+        """Encode, apply faults, queue and record one frame."""
+        index = self.frames_produced
+        self.frames_produced += 1
+        seq = self.seq
+        self.seq = (self.seq + 1) % P.SEQ_MODULO
+        if droppable and self.port.queued_bytes > OUT_QUEUE_LIMIT_BYTES:
+            self._overflow = True
+            self.counts["overflow"] += 1
+            self.record.add(index, seq, msg, "overflow", cycle)
+            return
+        frame = P.encode_frame(msg, seq)
+        fault = self._frame_fault(index)
+        if fault == "drop":
+            self.counts["drop"] += 1
+        else:
+            if fault == "corrupt":
+                frame = self._corrupt(frame)
+                self.counts["corrupt"] += 1
+            self.port.send(frame)
+        self.record.add(index, seq, msg, fault, cycle)
+
+    def _frame_fault(self, index: int) -> str:
+        f = self.faults
+        if self._pending_drop:
+            self._pending_drop -= 1
+            return "drop"
+        if self._pending_corrupt:
+            self._pending_corrupt -= 1
+            return "corrupt"
+        if (f.drop_every and index % f.drop_every == f.drop_every - 1) or (f.drop_prob and self._rng.random() < f.drop_prob):
+            return "drop"
+        if (f.corrupt_every and index % f.corrupt_every == f.corrupt_every - 1) or (
+                f.corrupt_prob and self._rng.random() < f.corrupt_prob):
+            return "corrupt"
+        return "none"
+
+    def _corrupt(self, frame: bytes) -> bytes:
+        # One byte of the frame's body, never its terminator: a corrupted
+        # terminator would also cost the following (intact) frame.
+        b = bytearray(frame)
+        i = int(self._rng.integers(len(b) - 1))
+        b[i] = (b[i] + int(self._rng.integers(1, 256))) % 256
+        return bytes(b)
+
+    def telemetry(self, row: list, base_status: int) -> P.Telemetry:
+        cycle, enc, mc, step, running, saturated, slip, imu_index = row[:8]
+        status = base_status & ~(P.ST_RUNNING | P.ST_SLIP)
+        if running:
+            status = (status | P.ST_RUNNING) & ~P.ST_DONE  # rows before the end, in the chunk that ends the run
+        if saturated:
+            status |= P.ST_SATURATED
+        if slip:
+            status |= P.ST_SLIP
+        if imu_index >= 0 and imu_index != self._last_imu_index:
+            status |= P.ST_IMU_FRESH
+        self._last_imu_index = imu_index
+        if self._overflow:
+            status |= P.ST_TX_OVERFLOW
+            self._overflow = False
+        tick = (cycle - self.start_cycle + self.tick_offset) % (1 << 32)
+        return P.Telemetry(tick, step, enc, float(np.float32(mc)), *row[8:14], status)
+
+    # ---- frames in ------------------------------------------------------------------------------
+
+    def idle(self) -> bool:
+        """Nothing to stream and the rotor at rest: the loop may coast."""
+        core = self.core
+        return not (core.running or core.stream_idle or self._final_frame) and self.loop.at_rest()
+
+    def coast_to_due(self) -> None:
+        """Idle: bring the device's clock up to now in one step (the IMU model runs, MuJoCo rests)."""
+        n = (self.due_cycle() - self.loop.cycle) // CHUNK_CYCLES * CHUNK_CYCLES
+        while n > 0:  # in pieces: after a long stall (a suspended process) the IMU arrays stay small
+            k = min(n, MAX_COAST_CYCLES)
+            self.loop.coast(k)
+            n -= k
+
+    def read_commands(self) -> None:
+        data = self.port.read()
+        if not data:
+            return
+        if self.idle():
+            self.coast_to_due()  # a START takes effect now, not where an idle device's clock had got to
+        self._rx += data
+        *frames, self._rx = self._rx.split(b"\x00")
+        if len(self._rx) > P.MAX_ENCODED_BYTES:
+            self._rx = b""  # garbage without a terminator: resynchronise on the next 0x00
+        for frame in frames:
+            if not frame:
+                continue
+            self._commands_received += 1
+            n = self.faults.lose_commands_every
+            if n and self._commands_received % n == 0:
+                self.counts["lost_command"] += 1
+                continue
+            reply, action = self.core.handle_frame(frame)
+            if reply is not None:
+                self.emit(reply)
+            if action is not None:
+                self.act(action)
+
+    def act(self, action: Action) -> None:
+        core, loop = self.core, self.loop
+        if action.kind == "start":
+            loop.start(core.controller, core.table, loop=bool(action.value))
+            self.start_cycle = loop.cycle
+            self.tick_offset = 0
+            self._offset_done = not self.faults.time_offset_s
+            self._last_imu_index = -1
+            self.log(f"START ({len(core.table)} points{', looping' if action.value else ''})")
+        elif action.kind == "stop":
+            if loop.controller is not None:
+                self._final_frame = True
+                self.log("STOP")
+            loop.stop()
+        elif action.kind == "imu":
+            loop.set_imu(action.value)
+        elif action.kind == "fault":
+            self.inject(action.value)
+
+    def inject(self, m: P.InjectFault) -> None:
+        """A fault requested by INJECT_FAULT."""
+        self.counts[f"inject_{m.kind}"] += 1
+        if m.kind == P.FAULT_CORRUPT:
+            self._pending_corrupt += max(m.count, 1)
+        elif m.kind == P.FAULT_DROP:
+            self._pending_drop += max(m.count, 1)
+        elif m.kind == P.FAULT_DISCONNECT:
+            self.faults.disconnect_after_s = self.run_time_s()
+        elif m.kind == P.FAULT_CLOCK_DRIFT:
+            self._drift_ppm = float(m.value)
+            self._anchor()
+        elif m.kind == P.FAULT_TIME_OFFSET:
+            self.tick_offset += round(m.value * P.CONTROL_RATE_HZ)
+
+    # ---- the loop ----------------------------------------------------------------------------------
+
+    def step_chunk(self) -> None:
+        core = self.core
+        streaming = core.running or core.stream_idle or self._final_frame
+        rows, finished = self.loop.run_chunk(CHUNK_CYCLES, core.telemetry_decimation, self.start_cycle)
+        if finished:
+            core.finished()
+            self._final_frame = True
+            self.log(f"profile finished at {self.run_time_s():.3f} s")
+        core.slip = bool(rows and rows[-1][6])
+        if streaming:
+            base = core.status()
+            for row in rows:
+                if not (row[4] or core.stream_idle or self._final_frame):
+                    break
+                self.emit(self.telemetry(row, base), cycle=row[0], droppable=True)
+                if not row[4] and self._final_frame:
+                    self._final_frame = False  # the one frame that shows the run has ended
+        if not self._offset_done and self.run_time_s() >= self.faults.time_offset_at_s:
+            self._offset_done = True
+            self.tick_offset += round(self.faults.time_offset_s * P.CONTROL_RATE_HZ)
+            self.counts["time_offset"] += 1
+            self.log(f"fault: tick counter jumps by {self.faults.time_offset_s:+g} s")
+
+    def disconnect(self) -> None:
+        """Let the host read all that was sent, send half a frame, and close the port."""
+        self.log(f"fault: disconnecting at {self.run_time_s():.3f} s into the run")
+        drained = self.port.drain(DRAIN_TIMEOUT_S)
+        row = self.loop.run_chunk(1, 1, self.loop.cycle)[0][0]
+        msg = self.telemetry(row, self.core.status())
+        frame = P.encode_frame(msg, self.seq)
+        index = self.frames_produced
+        self.frames_produced += 1
+        self.port.send(frame[: len(frame) // 2])
+        self.record.add(index, self.seq, msg, "truncated", row[0])
+        self.seq = (self.seq + 1) % P.SEQ_MODULO
+        self.port.drain(2.0)
+        self.record.flush()
+        self.port.close()
+        self.disconnected = True
+        self.alive = False
+        if not drained:
+            self.log("the host had not read everything before the disconnect")
+
+    def run(self, exit_after_s: float | None = None) -> None:
+        """Serve until stopped (SIGINT/SIGTERM, a disconnect fault, or exit_after_s of wall time)."""
+        wall_end = time.monotonic() + exit_after_s if exit_after_s else None
+        poller = select.poll()
+        while self.alive:
+            self.read_commands()
+            for _ in range(MAX_CHUNKS_PER_ROUND):
+                due = self.due_cycle()
+                if self.loop.cycle + CHUNK_CYCLES > due:
+                    break
+                if self.idle():
+                    self.coast_to_due()
+                    break
+                self.step_chunk()
+                self.port.flush()
+                d = self.faults.disconnect_after_s
+                if d is not None and self.core.running and self.run_time_s() >= d:
+                    self.disconnect()
+                    return
+                self.read_commands()
+            self.port.flush()
+            self.record.flush()
+            if wall_end is not None and time.monotonic() >= wall_end:
+                break
+            ahead = IDLE_CHUNK_CYCLES if self.idle() else CHUNK_CYCLES
+            next_due = self._wall0 + (self.loop.cycle + ahead - self._cycle0) / self._rate
+            wait_s = next_due - time.monotonic()
+            poller.register(self.port.master, select.POLLIN | (select.POLLOUT if self.port.queue else 0))
+            try:
+                poller.poll(max(0.0, min(wait_s, 0.05)) * 1000.0)
+            except InterruptedError:
+                pass
+
+    def close(self) -> None:
+        self.record.close()
+        self.port.close()
+
+
+# ---- command line ---------------------------------------------------------------------------------
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="tools/virtual_device.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--axis", default="pitch", help="pitch or roll (the IMU's mounting); default pitch")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
+    parser.add_argument("--speed", type=float, default=1.0, help="device seconds per wall second (default 1: real time)")
+    parser.add_argument("--telemetry-rate-hz", type=int, default=1000, help="power-on telemetry rate, dividing 10000 (default 1000)")
+    parser.add_argument("--capacity", type=int, default=16384, help="profile table capacity in points (default 16384)")
+    parser.add_argument("--link", default=None, help="also make this symlink to the serial end (e.g. /tmp/twin-device)")
+    parser.add_argument("--record", default=None, help="write every frame produced, with its fault, to this CSV")
+    parser.add_argument("--exit-after", type=float, default=None, help="stop after this many wall seconds")
+    for name in ("motor", "mount", "encoder", "controller", "imu"):
+        parser.add_argument(f"--{name}-params", default=None, help=f"{name} TOML (default assets/params/{name}.toml)")
+    parser.add_argument("--gains", default=None, help="gain table TOML (default assets/params/gains.toml)")
+    g = parser.add_argument_group("faults")
+    g.add_argument("--corrupt-every", type=int, default=0, help="corrupt one byte of every N-th frame")
+    g.add_argument("--corrupt-prob", type=float, default=0.0, help="corrupt each frame with this probability")
+    g.add_argument("--drop-every", type=int, default=0, help="drop every N-th frame")
+    g.add_argument("--drop-prob", type=float, default=0.0, help="drop each frame with this probability")
+    g.add_argument("--lose-commands-every", type=int, default=0, help="ignore every N-th command received")
+    g.add_argument("--disconnect-after", type=float, default=None, help="close the port this many device seconds after START")
+    g.add_argument("--clock-drift-ppm", type=float, default=0.0, help="device clock rate error against the host (positive: fast)")
+    g.add_argument("--time-offset", type=float, default=0.0, help="the tick counter jumps by this many seconds ...")
+    g.add_argument("--time-offset-at", type=float, default=1.0, help="... this many device seconds after START (default 1)")
+    parser.add_argument("--quiet", action="store_true", help="print only the port path")
+    return parser.parse_args(argv)
+
+
+def check_args(a) -> None:
+    if not (math.isfinite(a.speed) and 0 < a.speed <= 100):
+        raise InputError(f"--speed must lie in (0, 100], got {a.speed}")
+    if not 1 <= a.telemetry_rate_hz <= P.CONTROL_RATE_HZ or P.CONTROL_RATE_HZ % a.telemetry_rate_hz:
+        raise InputError(f"--telemetry-rate-hz must divide {P.CONTROL_RATE_HZ}, got {a.telemetry_rate_hz}")
+    if not 2 <= a.capacity <= 65535:
+        raise InputError(f"--capacity must lie in 2..65535 points, got {a.capacity}")
+    for name in ("corrupt_every", "drop_every", "lose_commands_every"):
+        if getattr(a, name) < 0:
+            raise InputError(f"--{name.replace('_', '-')} must not be negative")
+    for name in ("corrupt_prob", "drop_prob"):
+        if not 0 <= getattr(a, name) < 1:
+            raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1)")
+    if a.disconnect_after is not None and not a.disconnect_after >= 0:
+        raise InputError("--disconnect-after must be a non-negative number of seconds")
+    if not abs(a.clock_drift_ppm) < 1e5:
+        raise InputError("--clock-drift-ppm must lie within +-1e5")
+
+
+def build_device(a, log=None) -> VirtualDevice:
+    """A VirtualDevice from parsed arguments (the TOML files loaded, the pty opened)."""
+    motor = plant.load_motor(a.motor_params)
+    mount = plant.load_mount(a.mount_params)
+    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
+    imu_params = imu.load_imu(a.imu_params)
+    loop = TwinLoop(a.axis, motor, mount, load_encoder(a.encoder_params), imu_params, seed=a.seed)
+    core = DeviceCore(controller, imu_params, table_capacity=a.capacity, telemetry_rate_hz=a.telemetry_rate_hz,
+                      device_kind=P.DEVICE_VIRTUAL, supports_faults=True,
+                      encoder_bits=loop.encoder.params.bits, time_scale=a.speed)
+    faults = FaultPlan(a.corrupt_every, a.drop_every, a.corrupt_prob, a.drop_prob, a.lose_commands_every,
+                       a.disconnect_after, a.clock_drift_ppm, a.time_offset, a.time_offset_at, a.seed)
+    port = PtyPort(a.link)
+    return VirtualDevice(core, loop, port, faults, Record(a.record), speed=a.speed, log=log)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    check_args(a)
+    from twin.ship import check_axis
+
+    check_axis(a.axis)
+    log = (lambda msg: None) if a.quiet else (lambda msg: print(f"virtual device: {msg}", file=sys.stderr, flush=True))
+    device = build_device(a, log)
+    print(f"virtual device on {device.port.path}" + (f" (link {a.link})" if a.link else ""), flush=True)
+    stop = lambda *_: setattr(device, "alive", False)  # noqa: E731
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    try:
+        device.run(a.exit_after)
+    finally:
+        device.close()
+    summary = ", ".join(f"{k} {v}" for k, v in sorted(device.counts.items())) or "no faults"
+    log(f"{device.frames_produced} frames produced; {summary}" + ("; disconnected" if device.disconnected else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    from twin.cli import run_main
+
+    raise SystemExit(run_main(main))
