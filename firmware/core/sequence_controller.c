@@ -1,0 +1,254 @@
+/* The paper's sequence controller (Algorithms 1 and 2), float32 C port.
+ *
+ * Read beside twin/controller.py: sc_step() is SequenceController.step(),
+ * sc_update_pi_parameter() is update_pi_parameter(), sc_gains_at() is
+ * gains_at(), line for line and in the same order.
+ *
+ * Deviations from the printed pseudo-code (DESIGN.md, Controller semantics),
+ * each the evident intent of a slip in print, the same as the Python port's:
+ *
+ * 1. Alg. 1 line 17 compares the signed error with er_th; we use |error| <= er_th
+ *    (a large negative error would otherwise advance the step).
+ * 2. Line 23 `if apd % 10` is true nine cycles in ten; the velocity and gain
+ *    update run when apd % 10 == 0, every tenth cycle (1 ms, as the text says).
+ * 3. Line 24 differentiates the step index cs; the velocity rps is the encoder
+ *    angle's change over that 1 ms.
+ * 4. Alg. 2's remaining time T_s = 0.01 - apd * 0.0001 reaches zero at apd = 100
+ *    and goes negative while a step waits for the error threshold; it is bounded
+ *    below by one control period so the slope stays finite and of the right sign.
+ * 5. The gains are interpolated on |slope|, clamped to the table's 0.05-15 rad/s.
+ * 6. The command is saturated (Constrained) with conditional-integration
+ *    anti-windup: while saturated, an error that would push further into the
+ *    limit is not integrated.
+ * 7. Lines 31-34 loop the profile; the controller stops at its end (after the
+ *    last step's time has passed) unless asked to loop.
+ *
+ * mu1 and mu2 scale the whole gain table, the initial gains included. As
+ * printed, the error of the cycle in which a step advances is still the old
+ * target's (line 16 precedes line 17); the new target applies from the next
+ * cycle and the integrator restarts from that old error.
+ *
+ * float32 versus the Python port's float64: two expressions differ in form,
+ * not in value, to keep float32 close to the port's float64 where a plain
+ * float32 evaluation would drift: T_s (see sc_update_pi_parameter) and the
+ * integral's running sum (compensated, see compensated_add). Everything else
+ * is the same operation on float32 operands. Build with -ffp-contract=off (the Makefile
+ * does) so that the Cortex-M4's fused multiply-add does not round `tkp * error
+ * + tki * integral` differently from the host build.
+ */
+#include "sequence_controller.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#include "twin_params.h"
+
+void sc_default_params(ControllerParams *p)
+{
+    static const float speeds[] = TWIN_SPEEDS_RAD_S;
+    static const float kp[] = TWIN_KP_PER_RAD;
+    static const float ki[] = TWIN_KI_PER_RAD_S;
+    _Static_assert(sizeof speeds / sizeof speeds[0] == TWIN_GAIN_POINTS, "gain table length");
+    _Static_assert(TWIN_GAIN_POINTS <= SC_MAX_GAIN_POINTS, "gain table larger than SC_MAX_GAIN_POINTS");
+    p->control_period_s = TWIN_CONTROL_PERIOD_S;
+    p->step_period_s = TWIN_STEP_PERIOD_S;
+    p->error_threshold_rad = TWIN_ERROR_THRESHOLD_RAD;
+    p->velocity_period_s = TWIN_VELOCITY_PERIOD_S;
+    p->velocity_threshold_rad_s = TWIN_VELOCITY_THRESHOLD_RAD_S;
+    p->mu1 = TWIN_MU1;
+    p->mu2 = TWIN_MU2;
+    p->command_limit = TWIN_COMMAND_LIMIT;
+    p->gain_points = TWIN_GAIN_POINTS;
+    for (uint32_t i = 0; i < SC_MAX_GAIN_POINTS; i++) {
+        p->speeds_rad_s[i] = i < TWIN_GAIN_POINTS ? speeds[i] : 0.0f;
+        p->kp_per_rad[i] = i < TWIN_GAIN_POINTS ? kp[i] : 0.0f;
+        p->ki_per_rad_s[i] = i < TWIN_GAIN_POINTS ? ki[i] : 0.0f;
+    }
+}
+
+/* round(x) for x >= 0, as Python's round() for the cycle counts (ties do not
+ * occur: the ratios are whole numbers up to float rounding). */
+static uint32_t round_cycles(float x)
+{
+    return (uint32_t)(x + 0.5f);
+}
+
+const char *sc_check_params(const ControllerParams *p)
+{
+    /* !(x > 0) also refuses NaN. */
+    if (!(p->control_period_s > 0.0f) || !(p->step_period_s > 0.0f) || !(p->velocity_period_s > 0.0f))
+        return "periods must be positive";
+    if (!(p->error_threshold_rad > 0.0f))
+        return "error_threshold_rad must be positive";
+    if (!(p->command_limit > 0.0f))
+        return "command_limit must be positive";
+    if (!(p->velocity_threshold_rad_s >= 0.0f) || !isfinite(p->mu1) || !isfinite(p->mu2))
+        return "velocity_threshold_rad_s, mu1 or mu2 not valid";
+    if (p->gain_points < 1u || p->gain_points > SC_MAX_GAIN_POINTS)
+        return "gain_points out of range";
+    for (uint32_t i = 0; i < p->gain_points; i++) {
+        if (!isfinite(p->speeds_rad_s[i]) || !isfinite(p->kp_per_rad[i]) || !isfinite(p->ki_per_rad_s[i]))
+            return "gain table has a non-finite value";
+        if (i > 0 && !(p->speeds_rad_s[i] > p->speeds_rad_s[i - 1]))
+            return "speeds_rad_s must be strictly increasing";
+    }
+    uint32_t sq_th = round_cycles(p->step_period_s / p->control_period_s);
+    uint32_t vel_cycles = round_cycles(p->velocity_period_s / p->control_period_s);
+    if (sq_th < 1u || vel_cycles < 1u)
+        return "step and velocity periods must be at least one control period";
+    /* load_controller's check: a whole number of control periods per step (to 1e-12 s
+     * there; float32 holds 0.01 s to 1e-9 s, so the check is relative here). */
+    if (fabsf((float)sq_th * p->control_period_s - p->step_period_s) > 1e-5f * p->step_period_s)
+        return "step_period_s must be a whole number of control periods";
+    return NULL;
+}
+
+bool sc_init(SequenceController *sc, const ControllerParams *p, const float *tps, uint32_t n, bool loop)
+{
+    if (tps == NULL || n < 2u || sc_check_params(p) != NULL)
+        return false;
+    sc->p = *p;
+    sc->tps = tps;
+    sc->n = n;
+    sc->loop = loop;
+    sc->dt = p->control_period_s;
+    sc->sq_th = round_cycles(p->step_period_s / p->control_period_s);
+    sc->vel_cycles = round_cycles(p->velocity_period_s / p->control_period_s);
+    for (uint32_t i = 0; i < p->gain_points; i++) {
+        sc->kp[i] = p->mu1 * p->kp_per_rad[i];
+        /* Alg. 1 sums the error once per cycle (int = int + error), so Ki acts per cycle. */
+        sc->ki[i] = p->mu2 * p->ki_per_rad_s[i] * sc->dt;
+    }
+    sc->cs = 0;
+    sc->apd = 0;
+    sc->integral = 0.0f;
+    sc->integral_c = 0.0f;
+    sc->rps = 0.0f;
+    sc->prv_cp = 0.0f;
+    sc->has_prv_cp = false;
+    sc->error = 0.0f;
+    sc->mc = 0.0f;
+    sc->cycles = 0;
+    sc->laps = 0;
+    sc->saturated_cycles = 0;
+    sc->done = false;
+    sc->tkp = sc->kp[0]; /* initial PI parameters: the lowest speed's */
+    sc->tki = sc->ki[0];
+    return true;
+}
+
+int32_t sc_slip_cycles(const SequenceController *sc)
+{
+    /* apd counts on past sq_th while a step waits for the error threshold.
+     * Unsigned arithmetic wraps like `cycles` does, so the difference stays
+     * right across the 2^32 wrap. */
+    uint32_t apd = sc->apd < sc->sq_th ? sc->apd : sc->sq_th;
+    uint32_t on_time = (sc->laps * sc->n + sc->cs) * sc->sq_th + apd;
+    return (int32_t)(sc->cycles - on_time);
+}
+
+void sc_gains_at(const SequenceController *sc, float speed_rad_s, float *kp, float *ki)
+{
+    float v = fabsf(speed_rad_s);
+    const float *s = sc->p.speeds_rad_s;
+    uint32_t last = sc->p.gain_points - 1u;
+    if (v <= s[0]) {
+        *kp = sc->kp[0];
+        *ki = sc->ki[0];
+        return;
+    }
+    if (v >= s[last]) {
+        *kp = sc->kp[last];
+        *ki = sc->ki[last];
+        return;
+    }
+    /* bisect.bisect_right(s, v): the first i with v < s[i]; here 1 <= i <= last. */
+    uint32_t lo = 0, hi = last + 1u;
+    while (lo < hi) {
+        uint32_t mid = (lo + hi) / 2u;
+        if (v < s[mid])
+            hi = mid;
+        else
+            lo = mid + 1u;
+    }
+    uint32_t i = lo;
+    float f = (v - s[i - 1u]) / (s[i] - s[i - 1u]);
+    *kp = sc->kp[i - 1u] + f * (sc->kp[i] - sc->kp[i - 1u]);
+    *ki = sc->ki[i - 1u] + f * (sc->ki[i] - sc->ki[i - 1u]);
+}
+
+void sc_update_pi_parameter(SequenceController *sc, float cp)
+{
+    /* Deviation 4. Python writes step_period_s - apd * dt, exact enough in float64;
+     * in float32 that difference cancels (0.0100 - 0.0099 leaves 1e-4 with the
+     * rounding error of 0.0099, 5e-6 relative), which could flip the v_th test
+     * below against the Python port. (sq_th - apd) * dt is the same value with one
+     * rounding. apd > sq_th while a step waits: the bound then gives dt. */
+    float remaining_s = sc->apd < sc->sq_th ? (float)(sc->sq_th - sc->apd) * sc->dt : 0.0f;
+    if (remaining_s < sc->dt)
+        remaining_s = sc->dt;
+    float slope = (sc->tps[sc->cs] - cp) / remaining_s;
+    if (fabsf(slope - sc->rps) > sc->p.velocity_threshold_rad_s)
+        sc_gains_at(sc, slope, &sc->tkp, &sc->tki); /* deviation 5 */
+}
+
+/* sum + x with Kahan's compensation: *comp carries the low-order part the float32
+ * sum dropped. Why: while a step waits for its threshold the integral adds the
+ * same error for thousands of cycles, and a plain float32 sum of n terms drifts
+ * by up to n/2 ulps (1.2e-5 relative after 1800 cycles, measured against the
+ * float64 port in tools/firmware_replay.py's never_reaches_threshold case);
+ * compensated, it stays within about 2 ulps of the exact sum however long the
+ * step waits. Four float adds; needs strict IEEE evaluation (no -ffast-math). */
+static float compensated_add(float sum, float *comp, float x)
+{
+    float y = x - *comp;
+    float t = sum + y;
+    *comp = (t - sum) - y;
+    return t;
+}
+
+float sc_step(SequenceController *sc, float cp)
+{
+    float error = sc->tps[sc->cs] - cp;
+    if (fabsf(error) <= sc->p.error_threshold_rad && sc->apd >= sc->sq_th) { /* deviation 1 */
+        sc->cs += 1u;
+        sc->apd = 0;
+        sc->integral = 0.0f;
+        sc->integral_c = 0.0f;
+    }
+    float integral_c = sc->integral_c;
+    float integral = compensated_add(sc->integral, &integral_c, error); /* int = int + error */
+    if (sc->apd % sc->vel_cycles == 0u) { /* deviation 2 */
+        if (sc->has_prv_cp)
+            sc->rps = (cp - sc->prv_cp) / ((float)sc->vel_cycles * sc->dt); /* deviation 3 */
+        sc->prv_cp = cp;
+        sc->has_prv_cp = true;
+        sc_update_pi_parameter(sc, cp);
+    }
+    float mc = sc->tkp * error + sc->tki * integral;
+    float limit = sc->p.command_limit;
+    if (mc > limit || mc < -limit) { /* Constrained(mc), deviation 6 */
+        mc = mc > 0.0f ? limit : -limit;
+        sc->saturated_cycles += 1u;
+        if ((error > 0.0f) == (mc > 0.0f)) {
+            integral = sc->integral; /* do not wind further into the limit */
+            integral_c = sc->integral_c;
+        }
+    }
+    sc->integral = integral;
+    sc->integral_c = integral_c;
+    sc->error = error;
+    sc->mc = mc;
+    sc->apd += 1u;
+    sc->cycles += 1u;
+    if (sc->cs >= sc->n - 1u && sc->apd >= sc->sq_th) { /* deviation 7 */
+        if (sc->loop) {
+            sc->cs = 0;
+            sc->apd = 0;
+            sc->laps += 1u;
+        } else {
+            sc->done = true;
+        }
+    }
+    return mc;
+}

@@ -1,0 +1,94 @@
+/* The paper's sequence controller (Algorithms 1 and 2) in float32.
+ *
+ * This is the C twin of twin/controller.py: the same names (cs, apd,
+ * integral, rps, prv_cp, tkp, tki, error, mc, cycles, laps,
+ * saturated_cycles, done) and the same order of operations in sc_step() as in
+ * SequenceController.step(), so the two can be read side by side. The seven
+ * deviations from the printed pseudo-code are listed in sequence_controller.c
+ * and in twin/controller.py's docstring; the numbers are marked there too.
+ *
+ * Portable: no hardware access, no allocation, no libm beyond fabsf, so the
+ * same file builds for the host tests and for the Cortex-M4F (whose FPU is
+ * single precision: every value here is a float).
+ */
+#ifndef SEQUENCE_CONTROLLER_H
+#define SEQUENCE_CONTROLLER_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/* Room for the gain table: the paper's 20 points (section V) with margin for
+ * a finer table uploaded at run time. */
+#define SC_MAX_GAIN_POINTS 32u
+
+/* ControllerParams of twin/controller.py, field for field (units in the names). */
+typedef struct {
+    float control_period_s;          /* 100 us: 10 kHz (section V) */
+    float step_period_s;             /* 10 ms: lookup table step (section V) */
+    float error_threshold_rad;       /* er_th (Alg. 1 line 4) */
+    float velocity_period_s;         /* 1 ms: rps and the gain update (section V) */
+    float velocity_threshold_rad_s;  /* v_th (Alg. 2 line 6) */
+    float mu1;                       /* Kp tune factor (Alg. 2) */
+    float mu2;                       /* Ki tune factor (Alg. 2) */
+    float command_limit;             /* |mc| bound of Constrained(), command units */
+    uint32_t gain_points;            /* entries used in the three arrays below */
+    float speeds_rad_s[SC_MAX_GAIN_POINTS];  /* strictly increasing (Fig. 8) */
+    float kp_per_rad[SC_MAX_GAIN_POINTS];    /* Kp at each speed [command / rad] */
+    float ki_per_rad_s[SC_MAX_GAIN_POINTS];  /* Ki at each speed [command / (rad s)] */
+} ControllerParams;
+
+/* SequenceController of twin/controller.py. Fields read-only outside sc_*. */
+typedef struct {
+    ControllerParams p;
+    const float *tps;     /* target positions tps[0..n-1] [rad], the 10 ms table */
+    uint32_t n;
+    bool loop;            /* restart at tps[0] after the last step instead of finishing */
+    /* Derived at sc_init, as in SequenceController.__init__. */
+    float dt;             /* control period [s] */
+    uint32_t sq_th;       /* cycles per table step: step_cycles (100) */
+    uint32_t vel_cycles;  /* cycles per velocity/gain update: velocity_cycles (10) */
+    float kp[SC_MAX_GAIN_POINTS];  /* mu1 * Kp */
+    float ki[SC_MAX_GAIN_POINTS];  /* mu2 * Ki * dt: Alg. 1 sums the error once per cycle */
+    /* State, as named in the paper and in the Python port. */
+    uint32_t cs;          /* current step index */
+    uint32_t apd;         /* cycles into the step */
+    float integral;       /* int */
+    float integral_c;     /* compensation of the float32 running sum (sc_step) */
+    float rps;            /* velocity [rad/s] */
+    float prv_cp;         /* encoder angle at the last velocity update [rad] */
+    bool has_prv_cp;      /* Python's prv_cp is None until the first update */
+    float error;          /* tps[cs] - cp of the last cycle [rad] */
+    float mc;             /* last (saturated) command */
+    float tkp, tki;       /* gains in use (tki per cycle) */
+    uint32_t cycles;      /* cycles run (wraps after 2^32 cycles = 4.97 days at 10 kHz) */
+    uint32_t laps;
+    uint32_t saturated_cycles;
+    bool done;
+} SequenceController;
+
+/* The parameters of the generated header (assets/params via tools/gen_firmware_params.py). */
+void sc_default_params(ControllerParams *p);
+
+/* Check a parameter set as load_controller does; returns NULL when valid, else
+ * a short reason (for the protocol's refusal). */
+const char *sc_check_params(const ControllerParams *p);
+
+/* Start a run on the table tps[0..n-1] (n >= 2; the table is not copied and must
+ * outlive the controller). Returns false, leaving sc untouched, when n < 2 or the
+ * parameters fail sc_check_params. */
+bool sc_init(SequenceController *sc, const ControllerParams *p, const float *tps, uint32_t n, bool loop);
+
+/* Linear interpolation of (mu1 Kp, mu2 Ki per cycle) on |speed|, clamped to the table. */
+void sc_gains_at(const SequenceController *sc, float speed_rad_s, float *kp, float *ki);
+
+/* Algorithm 2: re-schedule the gains from the slope needed to reach tps[cs] on time. */
+void sc_update_pi_parameter(SequenceController *sc, float cp);
+
+/* One control cycle on encoder angle cp [rad]; returns the saturated command mc.
+ * Must not be called once sc->done is set. */
+float sc_step(SequenceController *sc, float cp);
+
+/* How far the sequence is behind the clock, in control cycles (>= 0). */
+int32_t sc_slip_cycles(const SequenceController *sc);
+
+#endif /* SEQUENCE_CONTROLLER_H */
