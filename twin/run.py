@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate
+from twin import view as viewer  # the viewer options only; rerun loads only when one is given
 from twin.chirp import chirp_command
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
@@ -103,6 +104,7 @@ def parse_args(argv):
     parser.add_argument("--ideal-imu", action="store_true", help="every IMU error off: the exact MuJoCo readings at the output rate")
     parser.add_argument("--no-imu", action="store_true", help="write no IMU files (tracking only)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    viewer.add_viewer_args(parser)
     return parser.parse_args(argv)
 
 
@@ -113,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.trace_rate_hz <= 0 or CONTROL_RATE_HZ % args.trace_rate_hz:
         raise InputError(f"--trace-rate-hz must divide {CONTROL_RATE_HZ}, got {args.trace_rate_hz}")
+    viewer.check_viewer_args(args)
     # One seed, independent streams: the encoder's draws and the IMU's do not shift each other.
     encoder_seed, imu_seed = np.random.SeedSequence(args.seed).spawn(2)
     imu_params = imu.load_imu(args.imu_params)
@@ -130,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     model = plant.build_model(args.axis, motor, mount)
     encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
     trace_every = CONTROL_RATE_HZ // args.trace_rate_hz
+    recorder = viewer.start_recorder(args)  # None without --rrd/--spawn/--serve; loads rerun beside the run
     t_start = time.perf_counter()
     show = None if args.quiet else simulate.progress_printer("twin.run", t_start)
     if args.profile == "chirp":
@@ -196,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.axis} {args.profile}: {metrics.table_iii_row(tracking)}")
         print(f"schedule slip: {trace.slip_cycles} cycles ({trace.slip_cycles / CONTROL_RATE_HZ * 1000:.1f} ms)"
               + ("" if trace.finished else "; the profile did NOT finish within twice its length"))
+    if recorder is not None:
+        recorder.record([out])
     return 0
 
 
