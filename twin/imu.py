@@ -55,7 +55,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
+
 
 from twin.errors import InputError
 from twin.params import build, default_path, read_toml
@@ -383,6 +383,8 @@ def lowpass_sos(cutoff_hz: float, rate_hz: float) -> np.ndarray:
     """
     if not 0 < cutoff_hz < rate_hz / 2:
         raise ValueError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {rate_hz / 2}) Hz for input at {rate_hz} Hz")
+    from scipy import signal  # here, not at the top: it costs 0.8 s to import
+
     return signal.butter(LOWPASS_ORDER, cutoff_hz, btype="low", fs=rate_hz, output="sos")
 
 
@@ -418,6 +420,8 @@ class _LowPass:
         self.zi = None
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        from scipy import signal
+
         if self.zi is None:  # steady state on the first input: no start-up transient
             self.zi = signal.sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
         y, self.zi = signal.sosfilt(self.sos, x, axis=0, zi=self.zi)
@@ -485,6 +489,8 @@ def _first_order(phi: np.ndarray, first: np.ndarray, innovations: np.ndarray) ->
     the state for the next chunk's first sample. The recursion runs in
     lfilter's own order of operations, so chunking does not change a bit.
     """
+    from scipy import signal
+
     c, m = innovations.shape
     out = np.empty_like(innovations)
     nxt = np.empty(c)

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from twin import ship, waves
 from twin.errors import InputError
@@ -187,6 +186,9 @@ def from_samples(time_s: np.ndarray, angle_rad: np.ndarray, source: str = "sampl
     if duration < TABLE_STEP_S:
         raise InputError(f"{where}: spans {duration:g} s, less than one table step ({TABLE_STEP_S} s)")
     grid = table_times(duration)
+    # Imported here: scipy.interpolate costs 0.3 s to import, and model profiles never need it.
+    from scipy.interpolate import CubicSpline
+
     spline = CubicSpline(t - t[0], y) if len(t) > 2 else None
     if spline is None:  # two samples: a straight line
         slope = (y[1] - y[0]) / duration
