@@ -1,0 +1,213 @@
+"""Fit the twin's motor and IMU parameters to hardware runs; write files twin.run takes back.
+
+    python tools/calibrate.py --chirp HW_CHIRP --profile-run HW_REGULAR --static HW_STATIC --out calib/
+    python -m twin.run --profile regular --motor-params calib/motor.toml --imu-params calib/imu.toml
+
+Each input is a run folder (hardware, or any run) and each is optional:
+
+    --chirp        an open-loop chirp run: driver gain, inductance and motor constant
+                   (R fixed, J from the model; twin/calibrate.py says how)
+    --profile-run  a closed-loop regular/irregular run: Coulomb friction (1-D least
+                   squares over twin runs), with the motor of --chirp; --offset-s and
+                   --drift-ppm put its clock on the twin's (from twin.compare)
+    --static       a static run: the gyro and accelerometer white-noise densities
+                   (Allan deviation, as tools/allan.py)
+
+Written to --out: motor.toml, imu.toml (every value of the base files, the
+fitted ones marked "fitted: python tools/calibrate.py ..."), calibration.json
+and calibration.md. Unless --no-check, the twin is then re-run with the base
+and with the fitted files on each input's profile, both compared with the
+hardware run (twin.compare), and calibration.md says by how much every
+comparison figure moved. Numerics: twin/calibrate.py (why mujoco.sysid is not
+used is in its docstring).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from twin import calibrate, imu, plant, rundata  # noqa: E402
+from twin.params import default_path  # noqa: E402
+from twin.cli import atomic_dir, run_main  # noqa: E402
+from twin.errors import InputError  # noqa: E402
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise InputError(f"{message} (see --help)")
+
+
+def parse_args(argv):
+    p = _Parser(prog="calibrate.py", description=__doc__.splitlines()[0])
+    p.add_argument("--chirp", default=None, help="open-loop chirp run folder (motor constant, inductance, driver gain)")
+    p.add_argument("--profile-run", default=None, help="closed-loop regular/irregular run folder (Coulomb friction)")
+    p.add_argument("--static", default=None, help="static run folder with IMU data (noise densities)")
+    p.add_argument("--motor-params", default=None, help="base motor TOML (default assets/params/motor.toml)")
+    p.add_argument("--imu-params", default=None, help="base IMU TOML (default assets/params/imu.toml)")
+    p.add_argument("--mount-params", default=None, help="mount TOML (default assets/params/mount.toml)")
+    p.add_argument("--out", required=True, help="folder to write motor.toml, imu.toml, calibration.json/.md")
+    p.add_argument("--offset-s", type=float, default=0.0, help="--profile-run's clock offset against the twin (twin.compare's report; default 0)")
+    p.add_argument("--drift-ppm", type=float, default=0.0, help="--profile-run's clock drift against the twin (twin.compare's report; default 0)")
+    p.add_argument("--refine", type=int, default=1, help="with --chirp and --profile-run: rounds of correcting the chirp fit for the "
+                                                          "fitted friction and refitting the friction (default 1)")
+    p.add_argument("--no-check", action="store_true", help="skip re-running the twin to measure the improvement")
+    args = p.parse_args(argv)
+    if not (abs(args.offset_s) < 1.0 and abs(args.drift_ppm) < 1e4):
+        raise InputError("--offset-s must lie within +-1 s and --drift-ppm within +-1e4")
+    if not 0 <= args.refine <= 5:
+        raise InputError(f"--refine must be 0-5, got {args.refine}")
+    if not (args.chirp or args.profile_run or args.static):
+        raise InputError("give at least one of --chirp, --profile-run, --static")
+    return args
+
+
+# The figures of a comparison that calibration should shrink (smaller is closer).
+CHECKED = ("angle_residual_rms_rad", "tracking_rmse_diff_rad", "tracking_maxe_diff_rad", "noise_density_ratio")
+
+
+def _twin_like(hw: rundata.RunData, out: Path, motor_path: Path, imu_path: Path) -> Path:
+    """A twin run of the hardware run's profile, axis, duration and seed with the given files."""
+    from twin import run as twin_run
+
+    argv = ["--profile", str(hw.meta.get("profile")), "--axis", hw.axis, "--seed", str(int(hw.meta.get("seed") or 0)),
+            "--out", str(out), "--quiet", "--motor-params", str(motor_path), "--imu-params", str(imu_path)]
+    if hw.meta.get("duration_s"):
+        argv += ["--duration", repr(float(hw.meta["duration_s"]))]
+    if hw.imu is None:
+        argv.append("--no-imu")
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        twin_run.main(argv)
+    return out
+
+
+def check_improvement(hw_dir: str, base: tuple[Path, Path], fitted: tuple[Path, Path], work: Path) -> dict:
+    """Compare the hardware run with a base twin run and a fitted one; the change of each figure."""
+    from twin import compare
+
+    hw = rundata.read_run(hw_dir)
+    out = {}
+    for label, (motor_path, imu_path) in (("base", base), ("fitted", fitted)):
+        twin_dir = _twin_like(hw, work / f"{Path(hw_dir).name}_{label}", motor_path, imu_path)
+        _, _, _, result = compare.compare(hw_dir, twin_dir)
+        out[label] = {n: c["value"] for n, c in result["verdict"]["checks"].items()}
+    changes = {}
+    for n in CHECKED:
+        if n in out["base"] and n in out["fitted"]:
+            b, f = out["base"][n], out["fitted"][n]
+            # For the ratio, closeness is the distance from 1.
+            db, df = (b - 1.0, f - 1.0) if n == "noise_density_ratio" else (b, f)
+            changes[n] = {"base": b, "fitted": f, "reduction_pct": 100.0 * (1.0 - df / db) if db > 0 else 0.0}
+    return changes
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    cmd = "python tools/calibrate.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    base_motor_path = Path(args.motor_params) if args.motor_params else Path(default_path("motor"))
+    base_imu_path = Path(args.imu_params) if args.imu_params else Path(default_path("imu"))
+    motor = plant.load_motor(base_motor_path)
+    mount = plant.load_mount(args.mount_params)
+    imu_params = imu.load_imu(base_imu_path)
+    summary: dict = {"command": cmd, "base_motor": str(base_motor_path), "base_imu": str(base_imu_path)}
+    notes: dict[str, str] = {}
+    synthetic = any(d and rundata.read_run(d).meta.get("synthetic") for d in (args.chirp, args.profile_run, args.static))
+
+    if args.chirp:
+        print(f"fitting the motor to {args.chirp} ...", file=sys.stderr)
+        fit = calibrate.fit_motor(args.chirp, motor, mount)
+        motor = fit.motor
+        for k in ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit"):
+            notes[k] = f"fitted: {cmd} (chirp G(s) b0 {fit.model.b0:.6g}, a1 {fit.model.a1:.6g}, a0 {fit.model.a0:.6g}; R fixed, J {fit.inertia_kg_m2:.6g} kg m^2 from the model)"
+        summary["motor"] = {"b0": fit.model.b0, "a1": fit.model.a1, "a0": fit.model.a0, "inertia_kg_m2": fit.inertia_kg_m2,
+                            "rms_residual_rad_s": fit.rms_residual_rad_s, **{k: getattr(motor, k) for k in
+                            ("resistance_ohm", "inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit")}}
+    if args.profile_run:
+        print(f"fitting Coulomb friction to {args.profile_run} (a twin run per evaluation) ...", file=sys.stderr)
+        ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm)
+        rounds = args.refine if args.chirp else 0
+        for _ in range(rounds):
+            # The chirp's fit is biased by the friction it cannot model: correct it through
+            # the twin, then fit the friction again on the corrected motor (twin/calibrate.py).
+            print("refining the motor for the friction, then the friction ...", file=sys.stderr)
+            with tempfile.TemporaryDirectory() as work:
+                refined = calibrate.refine_motor_for_friction(args.chirp, fit, ff.coulomb_friction_n_m, mount, work)
+            motor = refined.motor
+            ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm)
+        if args.chirp:
+            for k in ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit"):
+                summary["motor"][k] = getattr(motor, k)
+                notes[k] += f"; corrected for the fitted friction ({rounds} round(s))" if rounds else ""
+        motor = dataclasses.replace(motor, coulomb_friction_n_m=ff.coulomb_friction_n_m)
+        notes["coulomb_friction_n_m"] = f"fitted: {cmd} (1-D least squares of the encoder angle over {ff.evaluations} twin runs)"
+        summary["friction"] = dataclasses.asdict(ff)
+    if args.static:
+        print(f"fitting the IMU noise to {args.static} ...", file=sys.stderr)
+        gyro, accel = calibrate.imu_noise(args.static)
+        imu_params = dataclasses.replace(imu_params, gyro_noise_density_rad_s_rthz=tuple(gyro), accel_noise_density_m_s2_rthz=tuple(accel))
+        summary["imu"] = {"gyro_noise_density_rad_s_rthz": gyro, "accel_noise_density_m_s2_rthz": accel}
+
+    tag = " from SYNTHETIC fixtures (twin/synthetic.py), not real hardware" if synthetic else ""
+    motor_text = calibrate.motor_toml(motor, {k: notes.get(k, f"copied from {base_motor_path}") for k in notes} | {},
+                                      header=f"Motor parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_motor_path}, where their origin is given.")
+    imu_comments = {k: f"fitted: {cmd} (white-noise line of the Allan deviation)" for k in
+                    (("gyro_noise_density_rad_s_rthz", "accel_noise_density_m_s2_rthz") if args.static else ())}
+    imu_text = imu.imu_toml(imu_params, header=f"MAX21100 parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_imu_path}.",
+                            comments=imu_comments)
+    summary["synthetic"] = synthetic
+    out = Path(args.out)
+    with atomic_dir(out) as tmp:
+        (tmp / "motor.toml").write_text(motor_text)
+        (tmp / "imu.toml").write_text(imu_text)
+        plant.load_motor(tmp / "motor.toml")  # what twin.run will read back
+        imu.load_imu(tmp / "imu.toml")
+        if not args.no_check:
+            with tempfile.TemporaryDirectory() as work:
+                summary["improvement"] = {}
+                for d in (args.chirp, args.profile_run, args.static):
+                    if d:
+                        print(f"re-running the twin on {d}'s profile, base and fitted ...", file=sys.stderr)
+                        summary["improvement"][str(d)] = check_improvement(
+                            d, (base_motor_path, base_imu_path), (tmp / "motor.toml", tmp / "imu.toml"), Path(work))
+        (tmp / "calibration.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "calibration.md").write_text(report(summary))
+    print(report(summary))
+    print(f"wrote {out}/motor.toml, imu.toml, calibration.json, calibration.md")
+    return 0
+
+
+def report(summary: dict) -> str:
+    """calibration.md: the fitted values and the comparison figures before and after."""
+    lines = ["# Calibration", "", f"`{summary['command']}`", ""]
+    if summary["synthetic"]:
+        lines += ["**SYNTHETIC**: fitted to synthetic fixtures made from twin runs, not to real hardware.", ""]
+    if "motor" in summary:
+        m = summary["motor"]
+        lines += [f"- motor (chirp): G(s) b0 {m['b0']:.6g}, a1 {m['a1']:.6g}, a0 {m['a0']:.6g} -> L {m['inductance_h']:.6g} H, "
+                  f"K {m['torque_constant_n_m_a']:.6g} N m/A, g {m['driver_gain_v_per_unit']:.6g} V/unit (R {m['resistance_ohm']:g} ohm fixed)"]
+    if "friction" in summary:
+        f = summary["friction"]
+        lines += [f"- Coulomb friction: {f['coulomb_friction_n_m']:.6g} N m (encoder RMS difference {f['rms_diff_before_rad']:.4g} -> {f['rms_diff_rad']:.4g} rad)"]
+    if "imu" in summary:
+        i = summary["imu"]
+        lines += ["- gyro noise density [rad/s/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["gyro_noise_density_rad_s_rthz"]),
+                  "- accel noise density [m/s^2/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["accel_noise_density_m_s2_rthz"])]
+    for run, changes in (summary.get("improvement") or {}).items():
+        lines += ["", f"## Comparison with `{run}`: twin with base vs fitted files", "",
+                  "| figure | base | fitted | closer by |", "|---|---|---|---|"]
+        lines += [f"| {n} | {c['base']:.4g} | {c['fitted']:.4g} | {c['reduction_pct']:.1f} % |" for n, c in changes.items()]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
