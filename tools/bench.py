@@ -1,9 +1,12 @@
 """Benchmark: a 20 s twin run against bare MuJoCo stepping of the same model, in one process.
 
-    python tools/bench.py [--repeat 3]
+    python tools/bench.py [--repeat 3] [--hour]
 
-Prints each figure (best of --repeat) and the ratios. Not a test: the
-machines are noisy, so compare ratios measured in one run.
+Prints each figure (best of --repeat) and the ratios, for the compiled loop
+(the default, twin/_fastloop.c) and for the pure-Python reference loop
+(`--python-loop`, the "before"). Not a test: the machines are noisy, so compare
+ratios measured in one run. --hour adds (d): the peak memory (max RSS) of a
+1-hour regular run in its own process (streamed to disk; about 2.5 minutes).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import resource
 import subprocess
 import sys
 import tempfile
@@ -41,6 +45,7 @@ def best(fn, repeat):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="tools/bench.py", description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--hour", action="store_true", help="also measure the peak memory of a 1-hour run (d)")
     args = parser.parse_args(argv)
     motor = plant.load_motor()
     model = plant.build_model("pitch", motor)
@@ -61,38 +66,60 @@ def main(argv=None) -> int:
     params = load_controller(command_limit=plant.command_limit(motor))
     enc_params = load_encoder()
 
-    def closed_loop():
+    def closed_loop(fast):
         c = SequenceController(params, prof.angle_rad)
-        simulate.run_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor)
+        simulate.run_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor, fast=fast,
+                          initial_angle_rad=float(prof.angle_rad[0]))
 
     tmp = Path(tempfile.mkdtemp())
 
-    def full_run():
+    def full_run(*extra):
         with contextlib.redirect_stdout(io.StringIO()):
-            run.main(["--profile", "regular", "--out", str(tmp / "run"), "--quiet"])
+            run.main(["--profile", "regular", "--out", str(tmp / "run"), "--quiet", *extra])
 
-    def run_without_imu():
-        with contextlib.redirect_stdout(io.StringIO()):
-            run.main(["--profile", "regular", "--out", str(tmp / "noimu"), "--quiet", "--no-imu"])
+    def whole_process(*extra):
+        subprocess.run([sys.executable, "-m", "twin.run", "--profile", "regular", "--out", str(tmp / "proc"), "--quiet", *extra],
+                       check=True, capture_output=True)
 
-    def whole_process():
-        subprocess.run([sys.executable, "-m", "twin.run", "--profile", "regular", "--out", str(tmp / "proc"), "--quiet"], check=True, capture_output=True)
+    def empty_process():  # the interpreter with twin.run's imports and nothing run: the floor of a process
+        subprocess.run([sys.executable, "-c", "import twin.run"], check=True, capture_output=True)
 
+    simulate.run_loop(model, SequenceController(params, prof.angle_rad), Encoder(enc_params, np.random.default_rng(0)),
+                      motor, max_cycles=10, fast=True)  # build (or find) the compiled loop before timing it
     t_c = best(bare_c, args.repeat)
     t_py = best(bare_python, args.repeat)
-    t_loop = best(closed_loop, args.repeat)
-    t_run = best(full_run, args.repeat)
-    t_noimu = best(run_without_imu, args.repeat)
-    t_proc = best(whole_process, args.repeat)
+    fig = {}
+    for label, fast, extra in (("python loop (before)", False, ["--python-loop"]), ("compiled loop (after)", True, [])):
+        fig[label] = (
+            best(lambda: closed_loop(fast), args.repeat),
+            best(lambda: full_run(*extra), args.repeat),
+            best(lambda: full_run("--no-imu", *extra), args.repeat),
+            best(lambda: whole_process(*extra), args.repeat),
+        )
+    t_imports = best(empty_process, args.repeat)
     us = 1e6 / CYCLES
-    print(f"{'bare mj_step, nstep in C':42s} {t_c:7.3f} s  {t_c * us:6.2f} us/step")
-    print(f"{'bare Python loop, trivial controller (a)':42s} {t_py:7.3f} s  {t_py * us:6.2f} us/step")
-    print(f"{'closed loop: encoder + controller + step':42s} {t_loop:7.3f} s  {t_loop * us:6.2f} us/step")
-    print(f"{'twin.run regular 20 s, files written (b)':42s} {t_run:7.3f} s  {t_run * us:6.2f} us/step")
-    print(f"{'twin.run regular 20 s, --no-imu':42s} {t_noimu:7.3f} s  {t_noimu * us:6.2f} us/step")
-    print(f"{'whole process, imports included':42s} {t_proc:7.3f} s")
-    print(f"ratio (b)/(a) = {t_run / t_py:.2f}   closed loop/(a) = {t_loop / t_py:.2f}   (a)/C = {t_py / t_c:.2f}")
-    print(f"IMU cost: run with IMU / without = {t_run / t_noimu:.2f}")
+    print(f"{'bare mj_step, nstep in C':46s} {t_c:7.3f} s  {t_c * us:6.2f} us/step")
+    print(f"{'bare Python loop, trivial controller (a)':46s} {t_py:7.3f} s  {t_py * us:6.2f} us/step")
+    print(f"{'process start + imports of twin.run only':46s} {t_imports:7.3f} s")
+    for label, (t_loop, t_run, t_noimu, t_proc) in fig.items():
+        print(f"-- {label}")
+        print(f"{'  closed loop: encoder + controller + step':46s} {t_loop:7.3f} s  {t_loop * us:6.2f} us/step")
+        print(f"{'  twin.run regular 20 s, files written (b)':46s} {t_run:7.3f} s  {t_run * us:6.2f} us/step")
+        print(f"{'  twin.run regular 20 s, --no-imu':46s} {t_noimu:7.3f} s  {t_noimu * us:6.2f} us/step")
+        print(f"{'  whole process, imports included':46s} {t_proc:7.3f} s")
+        print(f"  ratio (b)/(a) = {t_run / t_py:.2f}   closed loop/(a) = {t_loop / t_py:.2f}   "
+              f"whole process/(a) = {t_proc / t_py:.2f}   IMU cost (with/without) = {t_run / t_noimu:.2f}")
+    print(f"(a)/C = {t_py / t_c:.2f}")
+    if args.hour:
+        # A fresh process that reports its own max RSS (ru_maxrss, KiB on Linux), imports included.
+        code = ("import resource, sys; from twin import run; "
+                f"run.main(['--profile', 'regular', '--duration', '3600', '--out', {str(tmp / 'hour')!r}, '--quiet']); "
+                "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
+                              cwd=Path(__file__).resolve().parent.parent)
+        peak_mb = int(proc.stdout.split()[-1]) / 1024
+        print(f"{'1-hour regular run, streamed (d)':46s} {time.perf_counter() - t0:7.1f} s  peak memory {peak_mb:.0f} MB")
     return 0
 
 

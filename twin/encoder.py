@@ -143,6 +143,24 @@ class Encoder:
             self._next += 1
         return math.floor(x * self._per_step + 0.5) % self._n
 
+    def peek_noise(self, n: int) -> list[float]:
+        """The next n noise values the readings will use, without using them.
+
+        For the compiled loop (twin/fastloop.py), which reads the encoder in C:
+        it takes a chunk's values here and reports back with :meth:`use_noise`
+        how many it used. Blocks are drawn from the generator in the same
+        NOISE_BLOCK calls as :meth:`counts` draws them, only earlier, so the
+        values read are the same whichever path reads them.
+        """
+        while len(self._block) - self._next < n:
+            self._block = self._block[self._next :] + self._rng.standard_normal(NOISE_BLOCK).tolist()
+            self._next = 0
+        return self._block[self._next : self._next + n]
+
+    def use_noise(self, n: int) -> None:
+        """Mark n values handed out by :meth:`peek_noise` as read."""
+        self._next += n
+
     def read(self, angle_rad: float) -> float:
         """The angle the controller sees: the count as a signed angle.
 

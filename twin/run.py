@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate
+from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate, stream
 from twin import view as viewer  # the viewer options only; rerun loads only when one is given
 from twin.chirp import chirp_command
+from twin.cli import atomic_dir
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
 from twin.errors import InputError
@@ -104,8 +105,75 @@ def parse_args(argv):
     parser.add_argument("--ideal-imu", action="store_true", help="every IMU error off: the exact MuJoCo readings at the output rate")
     parser.add_argument("--no-imu", action="store_true", help="write no IMU files (tracking only)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument("--stream", action="store_true",
+                        help=f"write the files as the run goes, with bounded memory (automatic above {stream.STREAM_ABOVE_S:.0f} s)")
+    parser.add_argument("--python-loop", action="store_true",
+                        help="run the pure-Python reference loop instead of the compiled one (same results, about 2x slower)")
     viewer.add_viewer_args(parser)
     return parser.parse_args(argv)
+
+
+def run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params) -> dict:
+    """meta.json of a run (one piece or streamed)."""
+    return {
+        "source": "twin",
+        "axis": args.axis,
+        "profile": args.profile,
+        "seed": args.seed,
+        "duration_s": prof.duration_s,
+        "open_loop": args.profile == "chirp",
+        "control_rate_hz": CONTROL_RATE_HZ,
+        "trace_rate_hz": args.trace_rate_hz,
+        "finished": trace.finished,
+        "cycles": trace.cycles,
+        "tracking": tracking,
+        "slip": {"cycles": trace.slip_cycles, "seconds": trace.slip_cycles / CONTROL_RATE_HZ},
+        "saturation": {"command_cycles": trace.saturated_cycles, "imu_samples": imu_meta and imu_meta.pop("saturation")},
+        "imu": imu_meta,
+        "profile_meta": prof.meta,
+        "params": {
+            "motor": as_dict(motor),
+            "mount": as_dict(mount),
+            "encoder": as_dict(encoder_params),
+            "controller": as_dict(controller_params),
+            "imu": as_dict(imu_params),
+        },
+        "versions": runs.versions(),
+        "git_revision": runs.git_revision(),
+    }
+
+
+def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast, imu_params, imu_seed, mount,
+                      encoder_params, controller_params):
+    """The run with every 10 kHz row kept in memory, written at the end. Returns (trace, meta)."""
+    trace = simulate.run_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show,
+                              fast=fast)
+    if show and sys.stderr.isatty():
+        print(file=sys.stderr)
+    if args.profile == "chirp":
+        reference = np.full_like(trace.time_s, np.nan)
+        tracking = None
+    else:
+        reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
+        full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
+        tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
+    imu_meta, extra_writers = None, []
+    if not args.no_imu:
+        imu_meta, write_imu = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
+        extra_writers.append(write_imu)
+    meta = run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
+    trace_cols = {
+        "time_s": trace.time_s,
+        "reference_rad": reference,
+        "target_rad": trace.column("target_rad"),
+        "step_index": np.where(trace.column("step_index") < 0, np.nan, trace.column("step_index")),
+        "encoder_rad": trace.column("encoder_rad"),
+        "angle_rad": trace.column("angle_rad"),
+        "rate_rad_s": trace.column("rate_rad_s"),
+        "command": trace.column("command"),
+    }
+    runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers)
+    return trace, meta
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,57 +209,22 @@ def main(argv: list[str] | None = None) -> int:
         driver = simulate.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller_params.command_limit)
     else:
         driver = SequenceController(controller_params, prof.angle_rad)
-    trace = simulate.run_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show)
-    if show and sys.stderr.isatty():
-        print(file=sys.stderr)
-    if args.profile == "chirp":
-        reference = np.full_like(trace.time_s, np.nan)
-        tracking = None
+    fast = False if args.python_loop else "auto"
+    if args.stream or prof.duration_s > stream.STREAM_ABOVE_S:
+        # Long runs: each second written as it is simulated (twin/stream.py), so memory stays bounded.
+        with atomic_dir(out) as tmp:
+            trace, tracking, imu_meta = stream.write_streamed(
+                tmp, model, driver, encoder, motor, trace_every, float(prof.angle_rad[0]), prof,
+                None if args.no_imu else imu_params, np.random.default_rng(imu_seed), args.ideal_imu, CONTROL_RATE_HZ, show, fast)
+            meta = run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
+            csvio.write_columns(tmp / "profile.csv", prof.columns())
+            csvio.write_json(tmp / "meta.json", meta)
+        if show and sys.stderr.isatty():
+            print(file=sys.stderr)
     else:
-        reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
-        full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
-        tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
-    imu_meta, extra_writers = None, []
-    if not args.no_imu:
-        imu_meta, write_imu = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
-        extra_writers.append(write_imu)
-    meta = {
-        "source": "twin",
-        "axis": args.axis,
-        "profile": args.profile,
-        "seed": args.seed,
-        "duration_s": prof.duration_s,
-        "open_loop": args.profile == "chirp",
-        "control_rate_hz": CONTROL_RATE_HZ,
-        "trace_rate_hz": args.trace_rate_hz,
-        "finished": trace.finished,
-        "cycles": trace.cycles,
-        "tracking": tracking,
-        "slip": {"cycles": trace.slip_cycles, "seconds": trace.slip_cycles / CONTROL_RATE_HZ},
-        "saturation": {"command_cycles": trace.saturated_cycles, "imu_samples": imu_meta and imu_meta.pop("saturation")},
-        "imu": imu_meta,
-        "profile_meta": prof.meta,
-        "params": {
-            "motor": as_dict(motor),
-            "mount": as_dict(mount),
-            "encoder": as_dict(encoder_params),
-            "controller": as_dict(controller_params),
-            "imu": as_dict(imu_params),
-        },
-        "versions": runs.versions(),
-        "git_revision": runs.git_revision(),
-    }
-    trace_cols = {
-        "time_s": trace.time_s,
-        "reference_rad": reference,
-        "target_rad": trace.column("target_rad"),
-        "step_index": np.where(trace.column("step_index") < 0, np.nan, trace.column("step_index")),
-        "encoder_rad": trace.column("encoder_rad"),
-        "angle_rad": trace.column("angle_rad"),
-        "rate_rad_s": trace.column("rate_rad_s"),
-        "command": trace.column("command"),
-    }
-    runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers)
+        trace, meta = _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast, imu_params,
+                                        imu_seed, mount, encoder_params, controller_params)
+        tracking = meta["tracking"]
     print(f"wrote {out}  ({trace.cycles} cycles at 10 kHz in {trace.wall_s:.2f} s)")
     sat = {k: v for k, v in (meta["saturation"]["imu_samples"] or {}).items() if v}
     if sat:

@@ -1,0 +1,188 @@
+"""The compiled loop (twin/_fastloop.c) against the pure-Python reference loop on the same inputs."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin import fastloop, plant, profile, run, simulate
+from twin.chirp import chirp_command
+from twin.controller import SequenceController, load_controller
+from twin.encoder import Encoder, EncoderParams, load_encoder
+
+pytestmark = pytest.mark.skipif(not fastloop.available(), reason="no C compiler to build twin/_fastloop.c")
+
+MOTOR = plant.load_motor()
+PARAMS = load_controller(command_limit=plant.command_limit(MOTOR))
+# Noise and INL on, so that the encoder's draws and its sine are exercised too.
+NOISY = EncoderParams(bits=14, noise_rms_rad=1e-3, inl_amplitude_rad=5e-3, inl_phase_rad=0.3)
+
+
+def assert_same(a: simulate.Trace, b: simulate.Trace):
+    """Identical cycles and step indices; every float within 1e-9 relative (in practice bit for bit)."""
+    assert (a.cycles, a.finished, a.slip_cycles, a.saturated_cycles) == (b.cycles, b.finished, b.slip_cycles, b.saturated_cycles)
+    assert a.trace.shape == b.trace.shape and a.sensors.shape == b.sensors.shape
+    np.testing.assert_array_equal(a.column("step_index"), b.column("step_index"))
+    np.testing.assert_allclose(a.trace, b.trace, rtol=1e-9, atol=0, equal_nan=True)
+    np.testing.assert_allclose(a.sensors, b.sensors, rtol=1e-9, atol=0)
+
+
+def both(make_driver, enc_params, axis="pitch", **kw):
+    model = plant.build_model(axis, MOTOR)
+    out = []
+    for fast in (False, True):
+        driver, enc = make_driver(), Encoder(enc_params, np.random.default_rng(7))
+        out.append((simulate.run_loop(model, driver, enc, MOTOR, fast=fast, **kw), driver, enc))
+    return out
+
+
+@pytest.mark.parametrize("enc_params", [load_encoder(), NOISY], ids=["ideal", "noisy"])
+@pytest.mark.parametrize("wave,axis", [("regular", "pitch"), ("irregular", "roll")])
+def test_closed_loop_matches_python(enc_params, wave, axis):
+    prof = profile.model_profile(axis, wave, 3.0, 1)
+    (a, ca, ea), (b, cb, eb) = both(lambda: SequenceController(PARAMS, prof.angle_rad), enc_params, axis,
+                                    trace_every=3, initial_angle_rad=float(prof.angle_rad[0]))
+    assert a.finished and a.cycles > 30000
+    assert_same(a, b)
+    # The controller and encoder are left in the same state, so either can be stepped on.
+    for name in ("cs", "apd", "cycles", "laps", "saturated_cycles", "integral", "rps", "prv_cp", "error", "mc", "tkp", "tki", "done"):
+        assert getattr(ca, name) == getattr(cb, name), name
+    assert ea.read(0.1234) == eb.read(0.1234)
+
+
+def test_looping_controller_and_max_cycles():
+    table = np.sin(np.linspace(0, 2 * np.pi, 50)) * 0.3
+    (a, ca, _), (b, cb, _) = both(lambda: SequenceController(PARAMS, table, loop=True), NOISY, max_cycles=26001)
+    assert a.cycles == 26001 and not a.finished and ca.laps >= 2
+    assert_same(a, b)
+    assert ca.laps == cb.laps
+
+
+def test_open_loop_playback_matches_python():
+    t = np.arange(15000) / 10000.0
+    command = 1.5 * chirp_command(t, duration_s=1.5)
+    (a, _, _), (b, pb, _) = both(lambda: simulate.CommandPlayback(command, PARAMS.command_limit), NOISY)
+    assert a.finished and a.cycles == 15000 and pb.done and pb.k == 15000
+    assert np.isnan(b.column("target_rad")).all() and (b.column("step_index") == -1).all()
+    assert_same(a, b)
+
+
+def test_progress_reported_at_the_same_cycles():
+    prof = profile.model_profile("pitch", "regular", 5.0)
+    calls = {False: [], True: []}
+    model = plant.build_model("pitch", MOTOR)
+    for fast in (False, True):
+        simulate.run_loop(model, SequenceController(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)),
+                          MOTOR, fast=fast, progress=lambda k, n, fast=fast: calls[fast].append((k, n)))
+    assert calls[False] == calls[True] and len(calls[True]) == 2
+
+
+def test_twin_run_folders_identical(tmp_path):
+    """The whole run folder (trace, IMU samples and counts, ground truth) from both loops."""
+    for name, extra in (("fast", []), ("py", ["--python-loop"])):
+        assert run.main(["--profile", "irregular", "--duration", "2", "--seed", "3", "--out", str(tmp_path / name), "--quiet"] + extra) == 0
+    files = sorted(p.relative_to(tmp_path / "fast") for p in (tmp_path / "fast").rglob("*") if p.is_file())
+    assert len(files) >= 6
+    for f in files:
+        if f.name == "meta.json":
+            continue
+        assert (tmp_path / "fast" / f).read_bytes() == (tmp_path / "py" / f).read_bytes(), f
+    ma, mb = (json.loads((tmp_path / n / "meta.json").read_text()) for n in ("fast", "py"))
+    assert ma["imu"] == mb["imu"] and ma["tracking"] == mb["tracking"] and ma["cycles"] == mb["cycles"]
+
+
+def test_auto_keeps_python_for_other_classes_and_env(monkeypatch):
+    """A subclass may change what a cycle does: "auto" leaves it to the Python loop, fast=True refuses it."""
+
+    class Doubling(SequenceController):
+        def step(self, cp):
+            return 2.0 * super().step(cp)
+
+    prof = profile.model_profile("pitch", "regular", 0.5)
+    model = plant.build_model("pitch", MOTOR)
+
+    def go(ctrl_cls, fast):
+        return simulate.run_loop(model, ctrl_cls(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast=fast)
+
+    np.testing.assert_array_equal(go(Doubling, "auto").trace, go(Doubling, False).trace)
+    with pytest.raises(TypeError):
+        go(Doubling, True)
+    expected = go(SequenceController, True).trace
+    monkeypatch.setenv("TWIN_PYTHON_LOOP", "1")
+    monkeypatch.setattr(simulate, "_CompiledStepper", None)  # would fail if "auto" still chose it
+    np.testing.assert_array_equal(go(SequenceController, "auto").trace, expected)
+
+
+def test_no_compiler_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "no-such-compiler-xyz")
+    monkeypatch.setattr(fastloop.shutil, "which", lambda name: None)
+    with pytest.raises(fastloop.FastLoopUnavailable, match="C compiler"):
+        fastloop.build()
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_chunks_concatenate_to_the_one_piece_run(fast):
+    """iter_loop (bounded memory, for streaming) gives run_loop's rows, whatever the chunk length."""
+    prof = profile.model_profile("pitch", "irregular", 2.0, 2)
+    model = plant.build_model("pitch", MOTOR)
+
+    def parts():
+        return SequenceController(PARAMS, prof.angle_rad), Encoder(NOISY, np.random.default_rng(5))
+
+    ctrl, enc = parts()
+    whole = simulate.run_loop(model, ctrl, enc, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]))
+    ctrl2, enc2 = parts()
+    chunks = list(simulate.iter_loop(model, ctrl2, enc2, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]),
+                                     chunk_cycles=3333, fast=fast))
+    assert [c.first_cycle for c in chunks] == list(range(0, whole.cycles, 3333))
+    np.testing.assert_array_equal(np.concatenate([c.trace for c in chunks]), whole.trace)
+    np.testing.assert_array_equal(np.concatenate([c.sensors for c in chunks]), whole.sensors)
+    assert (ctrl2.cs, ctrl2.apd, ctrl2.integral, ctrl2.done, ctrl2.slip_cycles) == (ctrl.cs, ctrl.apd, ctrl.integral, ctrl.done, ctrl.slip_cycles)
+
+
+def test_unwritable_cache_is_a_clear_error(monkeypatch, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(blocker / "cache"))  # a folder under a plain file cannot be made
+    with pytest.raises(fastloop.FastLoopUnavailable, match="TWIN_CACHE_DIR"):
+        fastloop.build()
+
+
+def _rows_before(path, t_end_s, scale):
+    """The CSV's header and the rows whose first column (time, in 1/scale s) is before t_end_s."""
+    lines = path.read_bytes().split(b"\n")
+    return [lines[0]] + [ln for ln in lines[1:] if ln and float(ln.split(b",")[0]) / scale < t_end_s]
+
+
+def test_streamed_run_is_the_one_piece_run(tmp_path):
+    """A streamed run writes the one-piece run's files; a longer one starts with the same rows."""
+    common = ["--profile", "irregular", "--seed", "4", "--quiet"]
+    assert run.main(common + ["--duration", "3", "--out", str(tmp_path / "one")]) == 0
+    assert run.main(common + ["--duration", "3", "--out", str(tmp_path / "str"), "--stream"]) == 0
+    assert run.main(common + ["--duration", "5", "--out", str(tmp_path / "long"), "--stream"]) == 0
+    one, same, long = tmp_path / "one", tmp_path / "str", tmp_path / "long"
+    files = sorted(p.relative_to(one) for p in one.rglob("*.csv")) + [Path("mav0/imu0/sensor.yaml")]
+    assert len(files) == 6
+    for f in files:
+        assert (one / f).read_bytes() == (same / f).read_bytes(), f
+    ma, ms = (json.loads((d / "meta.json").read_text()) for d in (one, same))
+    assert {k: v for k, v in ma.items() if k != "tracking"} == {k: v for k, v in ms.items() if k != "tracking"}
+    assert ms["tracking"] == pytest.approx(ma["tracking"], rel=1e-12)
+    for f, scale in (("trace.csv", 1.0), ("mav0/imu0/data.csv", 1e9), ("mav0/imu0/raw.csv", 1e9),
+                     ("mav0/state_groundtruth_estimate0/data.csv", 1e9)):
+        head = _rows_before(one / f, 3.0, scale)
+        assert len(head) > 1000 and head == _rows_before(long / f, 3.0, scale), f
+
+
+def test_auto_falls_back_to_python_without_a_compiler(monkeypatch, capsys):
+    def unavailable():
+        raise fastloop.FastLoopUnavailable("no C compiler (test)")
+
+    monkeypatch.setattr(fastloop, "load", unavailable)
+    monkeypatch.setattr(simulate, "_CompiledStepper", None)  # would fail if "auto" still chose it
+    prof = profile.model_profile("pitch", "regular", 0.3)
+    tr = simulate.run_loop(plant.build_model("pitch", MOTOR), SequenceController(PARAMS, prof.angle_rad),
+                           Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast="auto")
+    assert tr.finished and "no C compiler (test); running the Python loop" in capsys.readouterr().err

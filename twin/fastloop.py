@@ -1,0 +1,149 @@
+"""Build and load twin/_fastloop.c: the 10 kHz loop compiled, calling MuJoCo's C mj_step directly.
+
+The shared library is compiled on first use with the system C compiler
+(``$CC``, else ``cc``/``gcc``) into a cache folder (``$TWIN_CACHE_DIR``, else
+``$XDG_CACHE_HOME/twin`` or ``~/.cache/twin``), named by a hash of the source
+and the flags so that an edited source is rebuilt. No MuJoCo header is
+needed: the library receives the address of ``mj_step`` in the libmujoco the
+Python bindings loaded, and raw pointers to the model, the data and the
+arrays inside the data.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import mujoco
+
+SOURCE = Path(__file__).with_name("_fastloop.c")
+# -ffp-contract=off: no fused multiply-add, so each operation rounds as Python's does.
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+
+
+class FastLoopUnavailable(RuntimeError):
+    """The compiled loop cannot be built or loaded (no C compiler, or it failed)."""
+
+
+class Controller(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("dt", "step_period", "er_th", "v_th", "limit")] + [
+        (n, ctypes.c_int64) for n in ("sq_th", "vel_cycles", "n_speeds", "n", "loop")
+    ] + [(n, ctypes.POINTER(ctypes.c_double)) for n in ("speeds", "kp", "ki", "tps")] + [
+        (n, ctypes.c_int64) for n in ("cs", "apd", "has_prv_cp", "cycles", "laps", "saturated_cycles", "done")
+    ] + [(n, ctypes.c_double) for n in ("integral", "rps", "prv_cp", "error", "mc", "tkp", "tki")] + [
+        ("playback", ctypes.POINTER(ctypes.c_double)),
+        ("n_playback", ctypes.c_int64),
+    ]
+
+
+class EncoderState(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("per_step", "step", "noise", "inl", "inl_phase")] + [
+        ("n", ctypes.c_int64),
+        ("half", ctypes.c_int64),
+    ]
+
+
+class Loop(ctypes.Structure):
+    _fields_ = [
+        ("mj_step", ctypes.c_void_p),
+        ("model", ctypes.c_void_p),
+        ("data", ctypes.c_void_p),
+        ("qpos", ctypes.c_void_p),
+        ("qvel", ctypes.c_void_p),
+        ("ctrl", ctypes.c_void_p),
+        ("sensordata", ctypes.c_void_p),
+        ("nsensordata", ctypes.c_int64),
+        ("trace_every", ctypes.c_int64),
+        ("gain", ctypes.c_double),
+        ("timestep", ctypes.c_double),
+    ]
+
+
+_lib = None
+_mj_step_addr = None
+
+
+def _cache_dir() -> Path:
+    if os.environ.get("TWIN_CACHE_DIR"):
+        return Path(os.environ["TWIN_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "twin"
+
+
+def _compiler() -> str:
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc.split()[0]):
+            return cc
+    raise FastLoopUnavailable(
+        "twin's fast loop needs a C compiler (cc, gcc or clang, or $CC) to build twin/_fastloop.c; "
+        "install one, or use the pure-Python loop (run_loop(fast=False), python -m twin.run --python-loop)"
+    )
+
+
+def build() -> Path:
+    """The compiled library's path, compiling it first if the cache lacks it."""
+    try:
+        return _build()
+    except OSError as exc:  # no source installed, an unwritable cache folder, ...
+        raise FastLoopUnavailable(f"cannot build the fast loop ({exc}); set TWIN_CACHE_DIR to a writable folder") from exc
+
+
+def _build() -> Path:
+    src = SOURCE.read_bytes()
+    cc = _compiler()
+    tag = hashlib.sha256(src + " ".join([cc] + CFLAGS).encode()).hexdigest()[:16]
+    out = _cache_dir() / f"_fastloop-{tag}.so"
+    if out.exists():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # Compile to a private name, then rename: concurrent first uses (parallel tests) never see a half-written file.
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
+    os.close(fd)
+    try:
+        proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise FastLoopUnavailable(f"compiling {SOURCE} with {cc} failed:\n{proc.stderr.strip()}")
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out
+
+
+def _libmujoco_path() -> Path:
+    pkg = Path(mujoco.__file__).parent
+    libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")) + sorted(pkg.glob("mujoco*.dll"))
+    if not libs:
+        raise FastLoopUnavailable(f"no libmujoco found beside the mujoco bindings in {pkg}")
+    return libs[-1]
+
+
+def load():
+    """(the loaded library, the address of mj_step): built and opened once per process."""
+    global _lib, _mj_step_addr
+    if _lib is None:
+        lib = ctypes.CDLL(str(build()))
+        f = lib.twin_loop_chunk
+        f.restype = ctypes.c_int64
+        f.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Controller), ctypes.POINTER(EncoderState),
+                      ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
+                      ctypes.POINTER(ctypes.c_int64)]
+        # The same file the bindings loaded, so dlopen returns that very library (one MuJoCo in the process).
+        mj = ctypes.CDLL(str(_libmujoco_path()))
+        _mj_step_addr = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
+        _lib = lib
+    return _lib, _mj_step_addr
+
+
+def available() -> bool:
+    """Whether the compiled loop can be used here."""
+    try:
+        load()
+    except FastLoopUnavailable:
+        return False
+    return True
