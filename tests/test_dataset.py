@@ -139,3 +139,35 @@ def test_evaluate_command_prints_every_estimator(test_split):
         assert name in r.stdout
     bad = subprocess.run([sys.executable, "-m", "twin.filters", "evaluate", str(test_split["regular"] / "nothing")], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_ray_executor_builds_the_same_dataset(tmp_path):
+    # A real local Ray instance, started and stopped by the test.
+    import shutil
+    import socket
+
+    pytest.importorskip("ray")
+    ray_cli = shutil.which("ray")
+    assert ray_cli, "the ray command comes with the ray package"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = config(tmp_path, duration_s="1.5")
+    start = subprocess.run([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
+                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    try:
+        assert start.returncode == 0, start.stderr
+        r = subprocess.run([sys.executable, "-m", "twin.dataset", "--runs", "3", "--out", str(tmp_path / "ray"), "--config", str(cfg),
+                            "--executor", "ray", "--address", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
+    assert build(tmp_path / "local", cfg, 3, 2) == 0
+    assert tree_bytes(tmp_path / "ray") == tree_bytes(tmp_path / "local")
+
+
+def test_unknown_executor(tmp_path, capsys):
+    from twin.cli import run_main
+
+    assert run_main(dataset.main, ["--runs", "1", "--out", str(tmp_path / "d"), "--executor", "slurm"]) == 2
+    assert "unknown executor 'slurm'" in capsys.readouterr().err

@@ -186,6 +186,38 @@ def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
     return {**run, "wall_s": time.perf_counter() - t0}
 
 
+def execute(executor: str, workers: int, address: str | None, root: Path, todo: list[dict[str, Any]]):
+    """Build the runs, yielding each as it completes: local process workers, or Ray tasks.
+
+    Each run writes only its own folder from its own seed, so where and in which
+    order it runs changes no byte of the dataset.
+    """
+    if not todo:
+        return
+    if executor == "local":
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(build_run, str(root), r) for r in todo]
+            for fut in as_completed(futures):
+                yield fut.result()
+        return
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--executor ray needs Ray: pip install -e '.[ray]'") from None
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, ValueError, RuntimeError) as e:
+        raise InputError(f"cannot reach the Ray cluster at {address}: {e}") from None
+    try:
+        task = ray.remote(build_run)
+        pending = [task.remote(str(root.resolve()), r) for r in todo]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        ray.shutdown()
+
+
 def consolidate(root: Path, runs: list[dict[str, Any]], split_of: list[str]) -> Path:
     """imu.parquet: every run's IMU samples and ground truth, in run order."""
     import pyarrow as pa
@@ -236,7 +268,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="dataset folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
     parser.add_argument("--config", default=None, help="configuration TOML (default assets/params/dataset.toml)")
+    parser.add_argument("--executor", default="local", help="local (process workers, default) or ray")
+    parser.add_argument("--address", default=None, help="with --executor ray: the cluster's address (HOST:PORT); default: start a local one")
     args = parser.parse_args(argv)
+    if args.executor not in ("local", "ray"):
+        raise InputError(f"unknown executor '{args.executor}': use local or ray")
     if args.runs < 1:
         raise InputError(f"--runs must be at least 1, got {args.runs}")
     if args.workers < 1:
@@ -255,21 +291,17 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     done_sim_s = 0.0
     tty = sys.stderr.isatty()
-    if todo:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = [pool.submit(build_run, str(root), r) for r in todo]
-            for k, fut in enumerate(as_completed(futures), 1):
-                r = fut.result()
-                done_sim_s += r["duration_s"]
-                wall = time.perf_counter() - t0
-                left = wall / k * (len(todo) - k)
-                line = f"  {k}/{len(todo)} runs  {done_sim_s / wall:6.1f} simulated s per wall s  {left:5.0f} s left"
-                if tty:
-                    print("\r" + line, end="", file=sys.stderr, flush=True)
-                elif k == len(todo) or k % max(1, len(todo) // 10) == 0:
-                    print(line, file=sys.stderr, flush=True)
+    for k, r in enumerate(execute(args.executor, args.workers, args.address, root, todo), 1):
+        done_sim_s += r["duration_s"]
+        wall = time.perf_counter() - t0
+        left = wall / k * (len(todo) - k)
+        line = f"  {k}/{len(todo)} runs  {done_sim_s / wall:6.1f} simulated s per wall s  {left:5.0f} s left"
         if tty:
-            print(file=sys.stderr)
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif k == len(todo) or k % max(1, len(todo) // 10) == 0:
+            print(line, file=sys.stderr, flush=True)
+    if todo and tty:
+        print(file=sys.stderr)
     split_of = splits(cfg, args.runs)
     manifest = {
         "config": cfg,
