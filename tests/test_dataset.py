@@ -147,7 +147,11 @@ def test_ray_executor_builds_the_same_dataset(tmp_path):
     import socket
 
     pytest.importorskip("ray")
-    ray_cli = shutil.which("ray")
+    from pathlib import Path
+
+    # The ray command sits beside this Python (a venv's bin), or on PATH.
+    beside = Path(sys.executable).with_name("ray")
+    ray_cli = str(beside) if beside.exists() else shutil.which("ray")
     assert ray_cli, "the ray command comes with the ray package"
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
