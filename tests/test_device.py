@@ -114,7 +114,6 @@ def test_repeat_is_answered_not_executed(core):
 
 
 def test_bad_frames(core):
-    host = Host(core)
     good = P.encode_packet(P.Stop(), 7)
     assert core.handle_frame(P.cobs_encode(good[:-1] + bytes([good[-1] ^ 1]))) == (None, None)  # CRC: silence
     body = bytes([2]) + good[1:-2]

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import resource
 import subprocess
 import sys
 import tempfile

@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     dt = best(lambda: bench_pty(stream, n), 1)
     print(f"  {'pty -> pyserial ReaderThread -> LinkProtocol':52s} {n / dt:10,.0f} frames/s  "
           f"({len(stream) / dt / 1e6:.1f} MB/s)")
-    print(f"  1 kHz telemetry needs 1,000 frames/s; the 10 kHz maximum 10,000; the target is 50,000")
+    print("  1 kHz telemetry needs 1,000 frames/s; the 10 kHz maximum 10,000; the target is 50,000")
     return 0
 
 

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from twin import csvio, imu  # noqa: E402
+from twin import imu  # noqa: E402
 from twin.cli import run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 from twin.runs import read_meta  # noqa: E402

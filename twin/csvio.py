@@ -75,29 +75,39 @@ def write_profile(path: str | Path, profile: MotionProfile) -> None:
     write_json(meta_path(path), profile.meta)
 
 
-def read_columns(path: str | Path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Numeric columns by header name; every failure is one InputError line naming the file.
+def read_rows(path: str | Path, expected: str = "", missing: str = "no such file") -> tuple[list[str], list[list[str]]]:
+    """A CSV file's stripped header and its other rows, every failure one InputError line naming the file.
 
-    Extra columns are ignored, so a run folder's profile.csv is itself a valid input.
+    expected names the header the caller wants, for the empty-file message;
+    missing is the message for a path that does not exist.
     """
     path = Path(path)
     try:
         with path.open(newline="") as f:
             rows = list(csv.reader(f))
     except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
+        raise InputError(f"{path}: {missing}") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a folder, expected a CSV file") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
     if not rows:
-        raise InputError(f"{path}: empty file, expected a header line with {','.join(required)}")
-    header = [h.strip() for h in rows[0]]
+        raise InputError(f"{path}: empty file, expected a header line" + (f" with {expected}" if expected else ""))
+    return [h.strip() for h in rows[0]], rows[1:]
+
+
+def read_columns(path: str | Path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Numeric columns by header name; every failure is one InputError line naming the file.
+
+    Extra columns are ignored, so a run folder's profile.csv is itself a valid input.
+    """
+    path = Path(path)
+    header, rows = read_rows(path, expected=",".join(required))
     for name in required:
         if name not in header:
             raise InputError(f"{path}: missing column '{name}' (header has: {','.join(header)})")
     out: dict[str, np.ndarray] = {}
-    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    body = [r for r in rows if r and any(c.strip() for c in r)]
     for name in required:
         j = header.index(name)
         values = np.empty(len(body))

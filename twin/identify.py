@@ -19,7 +19,6 @@ tools/identify.py.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 from pathlib import Path
@@ -27,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize, signal
 
+from twin.csvio import read_rows
 from twin.errors import InputError
 from twin.plant import EQ16_A0, EQ16_A1, EQ16_B0
 
@@ -283,20 +283,10 @@ def load_trace(path: str | Path, velocity: str = "auto") -> Trace:
     path = Path(path)
     if path.is_dir():
         path = path / TRACE_NAME
-    try:
-        with path.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file or run folder") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read ({e})") from None
-    if not rows:
-        raise InputError(f"{path}: empty file")
-    header = [h.strip() for h in rows[0]]
+    header, data = read_rows(path, expected="time_s,command", missing="no such file or run folder")
     for name in ("time_s", "command"):
         if name not in header:
             raise InputError(f"{path}: no column '{name}' (columns: {','.join(header)})")
-    data = rows[1:]
     if len(data) < MIN_ROWS:
         raise InputError(f"{path}: too few rows to fit: {len(data)} (need at least {MIN_ROWS})")
 

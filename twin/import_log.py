@@ -25,7 +25,6 @@ targets, in SI units or in counts; counts are scaled with the --imu-params range
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import re
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import hwrun, imu, runs
+from twin.csvio import read_rows
 from twin.errors import InputError
 from twin.runs import TRACE_COLUMNS
 
@@ -49,17 +49,8 @@ class CsvLog:
 
     def __init__(self, path: Path):
         self.path = path
-        try:
-            with path.open(newline="") as f:
-                rows = list(csv.reader(f))
-        except FileNotFoundError:
-            raise InputError(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise InputError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
-        if not rows:
-            raise InputError(f"{path}: empty file, expected a header line")
-        self.header = [h.strip() for h in rows[0]]
-        self.body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+        self.header, rows = read_rows(path)
+        self.body = [r for r in rows if r and any(c.strip() for c in r)]
 
     def sources(self) -> list[str]:
         return [h for h in self.header if h]
@@ -90,11 +81,14 @@ class MatLog:
         self.path = path
         if not path.is_file():
             raise InputError(f"{path}: no such file")
+        with path.open("rb") as f:
+            head = f.read(128)
+        # A v7.3 file is HDF5 with a MAT header ("MATLAB 7.3 MAT-file"); scipy reads up to v7.
+        if head.startswith(b"MATLAB 7.3"):
+            raise InputError(f"{path}: a MATLAB v7.3 (HDF5) file, which scipy cannot read: save it with "
+                             "save(..., '-v7') or export a CSV")
         try:
             self.data = {k: v for k, v in loadmat(str(path), simplify_cells=True).items() if not k.startswith("__")}
-        except NotImplementedError:
-            raise InputError(f"{path}: a MATLAB v7.3 (HDF5) file, which scipy cannot read: save it with "
-                             "save(..., '-v7') or export a CSV") from None
         except Exception as e:  # noqa: BLE001 - loadmat raises many kinds on a damaged or foreign file
             raise InputError(f"{path}: not a readable MATLAB .mat file ({type(e).__name__}: {e})") from None
 

@@ -166,7 +166,6 @@ def bandwidth_figure(runs: list[dict], window_s: tuple[float, float], title: str
 
     Each run: label, time_s, accel_m_s2 (M, 3), axis, truth_t, truth (the ideal run's same axis).
     """
-    import numpy as np
 
     fig, (ax, ax_mean) = plt.subplots(2, 1, figsize=(10, 7), gridspec_kw={"height_ratios": [2, 1]})
     for r in runs:
