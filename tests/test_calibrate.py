@@ -54,6 +54,7 @@ def hw(tmp_path_factory):
     runs = {}
     for name, argv, clock in (
         ("chirp", ["--profile", "chirp", "--duration", "10", "--no-imu"], (0.0, 0.0)),
+        ("sweep", ["--profile", "sweep", "--duration", "10", "--no-imu"], (0.0, 0.0)),
         # the profile run also on a late, fast clock (7 ms, 50 ppm)
         ("regular", ["--profile", "regular", "--duration", "5", "--no-imu"], (0.007, 50.0)),
         ("static", ["--profile", "static", "--duration", "10"], (0.0, 0.0)),
@@ -85,6 +86,21 @@ def test_motor_constant_recovered_from_a_chirp(hw):
     # Driver gain and inductance were not perturbed: they stay near.
     assert fit.motor.driver_gain_v_per_unit == pytest.approx(base.driver_gain_v_per_unit, rel=0.10)
     assert fit.motor.inductance_h == pytest.approx(base.inductance_h, rel=0.10)
+
+
+def test_motor_constant_recovered_from_a_closed_loop_sweep(hw, tmp_path):
+    """The rig's identification experiment (the device plays profiles only): the sweep through the controller."""
+    base, mount = plant.load_motor(), plant.load_mount()
+    fit = calibrate.fit_motor(hw["sweep"], base, mount)
+    assert fit.motor.torque_constant_n_m_a == pytest.approx(base.torque_constant_n_m_a * K_FACTOR, rel=0.03)
+    # The friction's bias (g and L a few % low) comes out when the twin re-runs the sweep with it.
+    refined = calibrate.refine_motor_for_friction(hw["sweep"], fit, FRICTION_N_M, mount, str(tmp_path))
+    for k, truth in (("torque_constant_n_m_a", base.torque_constant_n_m_a * K_FACTOR),
+                     ("driver_gain_v_per_unit", base.driver_gain_v_per_unit), ("inductance_h", base.inductance_h)):
+        assert abs(getattr(refined.motor, k) / truth - 1) < abs(getattr(fit.motor, k) / truth - 1) + 0.005, k
+        assert getattr(refined.motor, k) == pytest.approx(truth, rel=0.03), k
+    with pytest.raises(calibrate.InputError, match="identification run"):
+        calibrate.fit_motor(hw["regular"], base, mount)
 
 
 def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsys):

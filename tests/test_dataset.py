@@ -46,8 +46,30 @@ def test_one_or_two_workers_give_the_same_bytes(tmp_path):
     assert len(set(seeds)) == 4  # every run its own seed
     import pyarrow.parquet as pq
 
-    table = pq.read_table(tmp_path / "a" / "imu.parquet")
+    table = pq.read_table(tmp_path / "a" / "imu")
     assert table.num_rows == sum(len((tmp_path / "a" / r["folder"] / "mav0/imu0/data.csv").read_text().splitlines()) - 1 for r in manifest["runs"])
+    # The Parquet rows are mav0's CSV files, value for value (numpy's parser as the independent reader).
+    for r in manifest["runs"]:
+        rows = pq.read_table(tmp_path / "a" / r["imu"]).to_pydict()
+        d = np.loadtxt(tmp_path / "a" / r["folder"] / "mav0/imu0/data.csv", delimiter=",", comments="#")
+        g = np.loadtxt(tmp_path / "a" / r["folder"] / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#")
+        assert rows["timestamp_ns"] == d[:, 0].astype(np.int64).tolist()
+        np.testing.assert_array_equal(np.column_stack([rows[n] for n in dataset.IMU_COLUMNS]), d[:, 1:])
+        np.testing.assert_array_equal(np.column_stack([rows[n] for n in dataset.GROUNDTRUTH_COLUMNS]), g[:, 1:])
+        assert set(rows["run"]) == {r["index"]} and set(rows["axis"]) == {r["axis"]} and set(rows["wave"]) == {r["wave"]}
+    # Read as one table, the split folders give a split column that matches the manifest.
+    split_of = {r["index"]: r["split"] for r in manifest["runs"]}
+    whole = table.to_pydict()
+    assert all(split_of[i] == s for i, s in zip(whole["run"], whole["split"]))
+
+
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_killed_build_resumes_to_the_same_dataset(tmp_path):
@@ -59,9 +81,15 @@ def test_killed_build_resumes_to_the_same_dataset(tmp_path):
     deadline = time.time() + 120
     while not (out / "runs" / "run_0001" / "meta.json").exists() and time.time() < deadline:
         time.sleep(0.05)
+    workers = [int(x) for x in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()]
     proc.kill()
     proc.wait()
     assert not (out / "manifest.json").exists()  # it really was stopped part-way
+    # Its worker processes notice and end too (a pool's workers would otherwise wait forever).
+    deadline = time.time() + 10
+    while any(_running(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert workers and not any(_running(w) for w in workers)
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "already complete" in r.stdout
@@ -175,3 +203,21 @@ def test_unknown_executor(tmp_path, capsys):
 
     assert run_main(dataset.main, ["--runs", "1", "--out", str(tmp_path / "d"), "--executor", "slurm"]) == 2
     assert "unknown executor 'slurm'" in capsys.readouterr().err
+
+
+def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits(tmp_path):
+    """A run whose Parquet file was lost gets it back from its CSVs, byte for byte; more runs re-split the old ones."""
+    cfg = config(tmp_path, duration_s="1.0")
+    out = tmp_path / "d"
+    assert build(out, cfg, 3, 1) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    first = out / manifest["runs"][0]["imu"]
+    original = first.read_bytes()
+    first.unlink()
+    assert build(out, cfg, 3, 1) == 0  # nothing to simulate; the file is made again from mav0/*.csv
+    assert first.read_bytes() == original
+    assert build(out, cfg, 8, 1) == 0
+    grown = json.loads((out / "manifest.json").read_text())
+    files = sorted(p.relative_to(out).as_posix() for p in (out / "imu").rglob("*.parquet"))
+    assert files == sorted(r["imu"] for r in grown["runs"])  # each run once, in its (new) split's folder
+    assert [r["split"] for r in grown["runs"]] == dataset.splits(dataset.load_config(cfg), 8)

@@ -186,3 +186,33 @@ def test_auto_falls_back_to_python_without_a_compiler(monkeypatch, capsys):
     tr = simulate.run_loop(plant.build_model("pitch", MOTOR), SequenceController(PARAMS, prof.angle_rad),
                            Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast="auto")
     assert tr.finished and "no C compiler (test); running the Python loop" in capsys.readouterr().err
+
+
+def test_fatal_mujoco_error_raises_like_the_python_loop(tmp_path, monkeypatch):
+    """A fatal engine error inside mj_step (here: RK4 on a 600-byte arena) is the bindings' FatalError on both paths.
+
+    Without the loop's own handler MuJoCo would print the message and end the
+    process; the handler is put back afterwards, and the same process goes on.
+    """
+    import ctypes
+
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends each fatal error to ./MUJOCO_LOG.TXT
+    spec = mujoco.MjSpec.from_file(str(plant.model_path("pitch")))
+    spec.memory = 600  # enough for mj_forward, not for RK4's extra stack (found by bisection)
+    model = spec.compile()
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    handler = ctypes.c_void_p.from_address(fastloop.user_error_address()).value
+    out = []
+    for fast in (False, True):
+        ctl = SequenceController(PARAMS, np.full(10, 0.1))
+        with pytest.raises(mujoco.FatalError) as err:
+            simulate.run_loop(model, ctl, Encoder(load_encoder(), np.random.default_rng(1)), MOTOR, fast=fast)
+        out.append((str(err.value), ctl.cycles, ctl.cs, ctl.mc))
+    assert "mj_stackAlloc: out of memory" in out[0][0]
+    assert out[0] == out[1]
+    assert ctypes.c_void_p.from_address(fastloop.user_error_address()).value == handler
+    # The process and the compiled loop are still fine.
+    (a, _, _), (b, _, _) = both(lambda: SequenceController(PARAMS, np.full(20, 0.05)), load_encoder())
+    assert_same(a, b)

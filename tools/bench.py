@@ -1,12 +1,16 @@
 """Benchmark: a 20 s twin run against bare MuJoCo stepping of the same model, in one process.
 
-    python tools/bench.py [--repeat 3] [--hour]
+    python tools/bench.py [--repeat 3] [--batch-runs 40] [--hour]
 
 Prints each figure (best of --repeat) and the ratios, for the compiled loop
 (the default, twin/_fastloop.c) and for the pure-Python reference loop
-(`--python-loop`, the "before"). Not a test: the machines are noisy, so compare
-ratios measured in one run. --hour adds (d): the peak memory (max RSS) of a
-1-hour regular run in its own process (streamed to disk; about 2.5 minutes).
+(`--python-loop`, the "before"): (a) a bare mj_step loop with a trivial
+controller, (b) a whole twin.run of the regular 20 s profile with the IMU and
+the run folder. (c) batch generation, --batch-runs dataset runs against
+mujoco.batch of the same models (tools/bench_dataset.py; 0 skips it). --hour
+adds (d): the peak memory (max RSS) of a 1-hour regular run in its own
+process (streamed to disk; about 2.5 minutes). Not a test: the machines are
+noisy, so compare ratios measured in one run.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ def best(fn, repeat):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="tools/bench.py", description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--batch-runs", type=int, default=40, help="dataset runs for (c), on 2 workers (0: skip)")
     parser.add_argument("--hour", action="store_true", help="also measure the peak memory of a 1-hour run (d)")
     args = parser.parse_args(argv)
     motor = plant.load_motor()
@@ -109,6 +114,12 @@ def main(argv=None) -> int:
         print(f"  ratio (b)/(a) = {t_run / t_py:.2f}   closed loop/(a) = {t_loop / t_py:.2f}   "
               f"whole process/(a) = {t_proc / t_py:.2f}   IMU cost (with/without) = {t_run / t_noimu:.2f}")
     print(f"(a)/C = {t_py / t_c:.2f}")
+    if args.batch_runs > 0:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import bench_dataset
+
+        print(f"-- (c) batch generation: {args.batch_runs} dataset runs against mujoco.batch")
+        bench_dataset.report(bench_dataset.measure(args.batch_runs, 2, 256, None), args.batch_runs, 2, 256)
     if args.hour:
         # A fresh process that reports its own max RSS (ru_maxrss, KiB on Linux), imports included.
         code = ("import resource, sys; from twin import run; "

@@ -1,16 +1,25 @@
-"""Benchmark: dataset generation against mujoco.batch stepping the same model with a trivial controller.
+"""Benchmark (c): dataset generation against mujoco.batch stepping the same models with a trivial controller.
 
-    python tools/bench_dataset.py [--runs 200] [--workers 2]
+    python tools/bench_dataset.py [--runs 200] [--workers 2] [--config FILE]
 
-Prints the batch figure (us per simulation-step), the dataset build's
-throughput (simulated seconds per wall second, us per simulation-step) and
-their ratio. Not a test: compare figures from one run on one machine.
+Prints, from one process on one machine:
+
+- mujoco.batch (nsim simulations on --workers threads, ctrl = 0 each step):
+  on the nominal model, and on the models the dataset's runs simulate (each
+  run's drawn motor, friction included, through Batch.set_models) -- the
+  same physics, so that the ratio measures only what the twin adds;
+- twin.dataset building --runs runs of the configuration's length on
+  --workers processes (run folders, Parquet files and manifest written);
+- the ratios dataset / batch per simulation-step.
+
+Not a test: compare figures from one run on one machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import shutil
 import sys
@@ -24,35 +33,70 @@ import mujoco.batch  # noqa: E402
 
 from twin import dataset, plant  # noqa: E402
 
+BATCH_STEPS = 20000  # 2 s of 10 kHz stepping per simulation: long enough to be steady
+
+
+def batch_us_per_step(models: list, nthread: int, steps: int = BATCH_STEPS) -> float:
+    """mujoco.batch with a trivial controller (ctrl = 0 over arrays): us per simulation-step."""
+    batch = mujoco.batch.Batch(models[0], nsim=len(models), nthread=nthread)
+    if len(models) > 1:
+        batch.set_models(models)
+    ctrl = batch.bind("ctrl")
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        ctrl[:] = 0.0
+        batch.step()
+    return (time.perf_counter() - t0) / (steps * len(models)) * 1e6
+
+
+def dataset_models(cfg: dict, n: int) -> list:
+    """The models of the dataset's first n runs: each run's axis and drawn Coulomb friction (twin.dataset's draws)."""
+    base = plant.load_motor()
+    models = []
+    for i in range(n):
+        run = dataset.draw_run(cfg, i)
+        motor = dataclasses.replace(base, coulomb_friction_n_m=run.get("coulomb_friction_n_m", base.coulomb_friction_n_m))
+        models.append(plant.build_model(run["axis"], motor))
+    return models
+
+
+def measure(runs: int, workers: int, nsim: int, config: str | None) -> dict[str, float]:
+    """The figures of (c), in one process: batch baselines, then the dataset build."""
+    cfg = dataset.load_config(config)
+    fig = {
+        "batch_nominal_us": batch_us_per_step([plant.build_model("pitch")] * nsim, workers),
+        "batch_same_models_us": batch_us_per_step(dataset_models(cfg, nsim), workers),
+    }
+    out = Path(tempfile.mkdtemp()) / "ds"
+    argv = ["--runs", str(runs), "--out", str(out), "--workers", str(workers)] + (["--config", config] if config else [])
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        dataset.main(argv)
+    fig["dataset_wall_s"] = time.perf_counter() - t0
+    shutil.rmtree(out.parent, ignore_errors=True)
+    fig["simulated_s"] = sum(dataset.draw_run(cfg, i)["duration_s"] for i in range(runs))
+    fig["dataset_us"] = fig["dataset_wall_s"] / (fig["simulated_s"] * 10000) * 1e6
+    return fig
+
+
+def report(fig: dict[str, float], runs: int, workers: int, nsim: int) -> None:
+    print(f"{'mujoco.batch, nominal model, trivial controller':58s} {fig['batch_nominal_us']:6.2f} us per simulation-step"
+          f"  (nsim={nsim}, {workers} threads)")
+    print(f"{'mujoco.batch, the dataset runs models, trivial controller':58s} {fig['batch_same_models_us']:6.2f} us per simulation-step")
+    print(f"{'twin.dataset, %d runs, %d workers' % (runs, workers):58s} {fig['dataset_us']:6.2f} us per simulation-step"
+          f"  ({fig['dataset_wall_s']:.1f} s wall, {fig['simulated_s'] / fig['dataset_wall_s']:.1f} simulated s per wall s)")
+    print(f"ratio (c): dataset / batch of the same models = {fig['dataset_us'] / fig['batch_same_models_us']:.2f}"
+          f"   dataset / batch of the nominal model = {fig['dataset_us'] / fig['batch_nominal_us']:.2f}")
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="tools/bench_dataset.py", description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--nsim", type=int, default=256)
+    parser.add_argument("--config", default=None, help="dataset TOML (default assets/params/dataset.toml)")
     args = parser.parse_args(argv)
-    model = plant.build_model("pitch")
-    batch = mujoco.batch.Batch(model, nsim=args.nsim, nthread=args.workers)
-    ctrl = batch.bind("ctrl")
-    steps = 20000
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        ctrl[:] = 0.0  # trivial controller over arrays
-        batch.step()
-    t_batch = time.perf_counter() - t0
-    us_batch = t_batch / (steps * args.nsim) * 1e6
-    print(f"mujoco.batch, nsim={args.nsim}, {args.workers} threads, trivial controller: {us_batch:.2f} us per simulation-step")
-    out = Path(tempfile.mkdtemp()) / "ds"
-    t0 = time.perf_counter()
-    with contextlib.redirect_stdout(io.StringIO()):
-        dataset.main(["--runs", str(args.runs), "--out", str(out), "--workers", str(args.workers)])
-    t_ds = time.perf_counter() - t0
-    sim_s = 20.0 * args.runs
-    us_ds = t_ds / (sim_s * 10000) * 1e6
-    print(f"twin.dataset, {args.runs} runs of 20 s, {args.workers} workers: {t_ds:.1f} s wall, "
-          f"{sim_s / t_ds:.1f} simulated s per wall s, {us_ds:.2f} us per simulation-step")
-    print(f"ratio dataset / batch per simulation-step = {us_ds / us_batch:.2f}")
-    shutil.rmtree(out.parent, ignore_errors=True)
+    report(measure(args.runs, args.workers, args.nsim, args.config), args.runs, args.workers, args.nsim)
     return 0
 
 

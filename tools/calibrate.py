@@ -5,13 +5,19 @@
 
 Each input is a run folder (hardware, or any run) and each is optional:
 
-    --chirp        an open-loop chirp run: driver gain, inductance and motor constant
-                   (R fixed, J from the model; twin/calibrate.py says how)
+    --chirp/--sweep an identification run: the open-loop chirp (twin.run --profile
+                   chirp) or the closed-loop sweep, which is what the rig can play
+                   (tools/capture.py --profile sweep): driver gain, inductance and
+                   motor constant (R fixed, J from the model; twin/calibrate.py says how)
     --profile-run  a closed-loop regular/irregular run: Coulomb friction (1-D least
                    squares over twin runs), with the motor of --chirp; --offset-s and
                    --drift-ppm put its clock on the twin's (from twin.compare)
     --static       a static run: the gyro and accelerometer white-noise densities
                    (Allan deviation, as tools/allan.py)
+    --static-poses a run of assets/profiles/static_poses.csv (holds about the hinge and
+                   constant-rate sweeps): the biases, scale factors, misalignment and
+                   g-sensitivity the one-axis rig can see, written as imu.toml's fixed
+                   keys (twin/imu_calibration.py says which; the others stay at base)
 
 Written to --out: motor.toml, imu.toml (every value of the base files, the
 fitted ones marked "fitted: python tools/calibrate.py ..."), calibration.json
@@ -34,7 +40,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from twin import calibrate, imu, plant, rundata  # noqa: E402
+from twin import calibrate, groundtruth, imu, imu_calibration, plant, rundata  # noqa: E402
 from twin.params import default_path  # noqa: E402
 from twin.cli import atomic_dir, run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
@@ -47,9 +53,13 @@ class _Parser(argparse.ArgumentParser):
 
 def parse_args(argv):
     p = _Parser(prog="calibrate.py", description=__doc__.splitlines()[0])
-    p.add_argument("--chirp", default=None, help="open-loop chirp run folder (motor constant, inductance, driver gain)")
+    p.add_argument("--chirp", "--sweep", dest="chirp", default=None,
+                   help="identification run folder: the open-loop chirp, or the closed-loop sweep the rig can play "
+                        "(--profile sweep); motor constant, inductance, driver gain")
     p.add_argument("--profile-run", default=None, help="closed-loop regular/irregular run folder (Coulomb friction)")
     p.add_argument("--static", default=None, help="static run folder with IMU data (noise densities)")
+    p.add_argument("--static-poses", default=None, help="run folder of assets/profiles/static_poses.csv with IMU data "
+                                                        "(biases, scale factors, misalignment)")
     p.add_argument("--motor-params", default=None, help="base motor TOML (default assets/params/motor.toml)")
     p.add_argument("--imu-params", default=None, help="base IMU TOML (default assets/params/imu.toml)")
     p.add_argument("--mount-params", default=None, help="mount TOML (default assets/params/mount.toml)")
@@ -64,13 +74,14 @@ def parse_args(argv):
         raise InputError("--offset-s must lie within +-1 s and --drift-ppm within +-1e4")
     if not 0 <= args.refine <= 5:
         raise InputError(f"--refine must be 0-5, got {args.refine}")
-    if not (args.chirp or args.profile_run or args.static):
-        raise InputError("give at least one of --chirp, --profile-run, --static")
+    if not (args.chirp or args.profile_run or args.static or args.static_poses):
+        raise InputError("give at least one of --chirp, --profile-run, --static, --static-poses")
     return args
 
 
 # The figures of a comparison that calibration should shrink (smaller is closer).
-CHECKED = ("angle_residual_rms_rad", "tracking_rmse_diff_rad", "tracking_maxe_diff_rad", "noise_density_ratio")
+CHECKED = ("angle_residual_rms_rad", "tracking_rmse_diff_rad", "tracking_maxe_diff_rad", "noise_density_ratio",
+           "gyro_residual_rms_rad_s", "accel_residual_rms_m_s2")
 
 
 def _twin_like(hw: rundata.RunData, out: Path, motor_path: Path, imu_path: Path) -> Path:
@@ -121,7 +132,8 @@ def main(argv=None) -> int:
     imu_params = imu.load_imu(base_imu_path)
     summary: dict = {"command": cmd, "base_motor": str(base_motor_path), "base_imu": str(base_imu_path)}
     notes: dict[str, str] = {}
-    synthetic = any(d and rundata.read_run(d).meta.get("synthetic") for d in (args.chirp, args.profile_run, args.static))
+    synthetic = any(d and rundata.read_run(d).meta.get("synthetic")
+                    for d in (args.chirp, args.profile_run, args.static, args.static_poses))
 
     if args.chirp:
         print(f"fitting the motor to {args.chirp} ...", file=sys.stderr)
@@ -156,12 +168,31 @@ def main(argv=None) -> int:
         gyro, accel = calibrate.imu_noise(args.static)
         imu_params = dataclasses.replace(imu_params, gyro_noise_density_rad_s_rthz=tuple(gyro), accel_noise_density_m_s2_rthz=tuple(accel))
         summary["imu"] = {"gyro_noise_density_rad_s_rthz": gyro, "accel_noise_density_m_s2_rthz": accel}
+    if args.static_poses:
+        print(f"fitting the IMU's biases, scale factors and misalignment to {args.static_poses} ...", file=sys.stderr)
+        poses = rundata.read_run(args.static_poses)
+        # Gravity's direction in S from the nominal mount's kinematics (the model's hinge frame and gravity).
+        pose_model = plant.build_model(poses.axis, motor, mount)
+        pose_fit = imu_calibration.fit_run(poses, groundtruth.hinge_frame(pose_model), pose_model.opt.gravity, imu_params)
+        imu_params = imu_calibration.apply(pose_fit, imu_params)
+        summary["imu_static_poses"] = {
+            "run": str(args.static_poses), "hinge_axis": pose_fit.hinge_axis, "holds": len(pose_fit.holds),
+            "sweeps": len(pose_fit.sweeps), "accel_residual_rms_m_s2": pose_fit.accel_residual_rms_m_s2,
+            "gyro_residual_rms_rad_s": pose_fit.gyro_residual_rms_rad_s,
+            "estimates": {k: e.as_dict() for k, e in pose_fit.estimates.items()}}
 
     tag = " from SYNTHETIC fixtures (twin/synthetic.py), not real hardware" if synthetic else ""
     motor_text = calibrate.motor_toml(motor, {k: notes.get(k, f"copied from {base_motor_path}") for k in notes} | {},
                                       header=f"Motor parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_motor_path}, where their origin is given.")
     imu_comments = {k: f"fitted: {cmd} (white-noise line of the Allan deviation)" for k in
                     (("gyro_noise_density_rad_s_rthz", "accel_noise_density_m_s2_rthz") if args.static else ())}
+    if args.static_poses:
+        for k, e in pose_fit.estimates.items():
+            left = [str(i) for i, seen in enumerate(e.identified) if not seen]
+            imu_comments[k] = (f"fitted by tools/calibrate.py --static-poses: {cmd} (linear least squares over "
+                               f"{len(pose_fit.holds)} holds and {len(pose_fit.sweeps)} sweeps, twin/imu_calibration.py)"
+                               + (f"\nentries {', '.join(left)} (0-based) not seen by the one-axis rig: left at base "
+                                  f"({base_imu_path}'s fixed value, else 0, the mean of its per-seed draw)" if left else ""))
     imu_text = imu.imu_toml(imu_params, header=f"MAX21100 parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_imu_path}.",
                             comments=imu_comments)
     summary["synthetic"] = synthetic
@@ -174,7 +205,7 @@ def main(argv=None) -> int:
         if not args.no_check:
             with tempfile.TemporaryDirectory() as work:
                 summary["improvement"] = {}
-                for d in (args.chirp, args.profile_run, args.static):
+                for d in (args.chirp, args.profile_run, args.static, args.static_poses):
                     if d:
                         print(f"re-running the twin on {d}'s profile, base and fitted ...", file=sys.stderr)
                         summary["improvement"][str(d)] = check_improvement(
@@ -202,6 +233,15 @@ def report(summary: dict) -> str:
         i = summary["imu"]
         lines += ["- gyro noise density [rad/s/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["gyro_noise_density_rad_s_rthz"]),
                   "- accel noise density [m/s^2/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["accel_noise_density_m_s2_rthz"])]
+    if "imu_static_poses" in summary:
+        sp = summary["imu_static_poses"]
+        lines += [f"- static poses ({sp['holds']} holds, {sp['sweeps']} sweeps; hinge on the sensor's {sp['hinge_axis']}; "
+                  f"residual rms accel {sp['accel_residual_rms_m_s2']:.3g} m/s^2, gyro {sp['gyro_residual_rms_rad_s']:.3g} rad/s), "
+                  "value +- standard error, 'base' where the rig cannot see it:"]
+        for k, e in sp["estimates"].items():
+            cells = [(f"{v:.6g} +- {se:.2g}" if se is not None else f"{v:.6g}") if seen else f"{v:.6g} (base)"
+                     for v, se, seen in zip(e["value"], e["std_error"], e["identified"])]
+            lines.append(f"  - {k}: " + ", ".join(cells))
     for run, changes in (summary.get("improvement") or {}).items():
         lines += ["", f"## Comparison with `{run}`: twin with base vs fitted files", "",
                   "| figure | base | fitted | closer by |", "|---|---|---|---|"]

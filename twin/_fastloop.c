@@ -16,10 +16,12 @@
  * progress, refill encoder noise, and stream long runs to disk between chunks.
  */
 #include <math.h>
+#include <setjmp.h>
 #include <stdint.h>
 #include <string.h>
 
 typedef void (*mj_step_fn)(const void *m, void *d);
+typedef void (*mj_error_fn)(const char *msg);
 
 /* Mirrors of the Python objects' state; twin/fastloop.py declares the same
  * layouts with ctypes and copies the state back into the Python objects. */
@@ -49,7 +51,30 @@ typedef struct {
     const double *sensordata;
     int64_t nsensordata, trace_every;
     double gain, timestep;
+    /* libmujoco's global mju_user_error: while a chunk runs it points at
+     * on_mujoco_error, so that a fatal engine error (mju_error) comes back to
+     * twin_loop_chunk instead of ending the process (MuJoCo's default when no
+     * handler is set: the bindings set theirs only around their own calls). */
+    mj_error_fn *user_error;
 } loop_t;
+
+/* Where on_mujoco_error jumps to and the message it keeps; per thread, so
+ * that loops in several threads each get their own error back. */
+static _Thread_local jmp_buf *error_jump;
+static _Thread_local char error_message[1000];
+
+static void on_mujoco_error(const char *msg)
+{
+    strncpy(error_message, msg, sizeof error_message - 1);
+    error_message[sizeof error_message - 1] = '\0';
+    longjmp(*error_jump, 1);
+}
+
+/* The message of the last fatal MuJoCo error in this thread's loop. */
+const char *twin_last_error(void)
+{
+    return error_message;
+}
 
 /* Encoder.read: INL, noise (one value per reading), rounding, wrap to [-pi, pi). */
 static double encoder_read(const encoder_t *e, double angle, const double *noise, int64_t i)
@@ -140,13 +165,27 @@ static double controller_step(controller_t *c, double cp)
 /* run_loop's body for cycles k0 .. k_end-1 (or until done).
  * noise: the encoder's next values, one per cycle of this chunk (NULL when off).
  * sens: nsensordata doubles per cycle of this chunk; rec: 7 doubles per traced
- * cycle, *n_rec set to the rows written. Returns the cycle index reached. */
+ * cycle, *n_rec set to the rows written. Returns the cycle index reached, or
+ * -1 after a fatal MuJoCo error in mj_step (message: twin_last_error(); *n_rec
+ * and *k_failed then say how far the chunk got; the mjData is as MuJoCo left it). */
 int64_t twin_loop_chunk(const loop_t *L, controller_t *c, const encoder_t *e, const double *noise,
-                        int64_t k0, int64_t k_end, double *sens, double *rec, int64_t *n_rec)
+                        int64_t k0, int64_t k_end, double *sens, double *rec, int64_t *n_rec, int64_t *k_failed)
 {
     const int64_t nsd = L->nsensordata;
     const size_t row = (size_t)nsd * sizeof(double);
-    int64_t k = k0, j = 0;
+    /* volatile: their values must survive the longjmp out of mj_step */
+    volatile int64_t k = k0, j = 0;
+    jmp_buf jump;
+    mj_error_fn previous = *L->user_error;
+    error_jump = &jump;
+    if (setjmp(jump)) {
+        *L->user_error = previous;
+        error_jump = NULL;
+        *n_rec = j;
+        *k_failed = k;
+        return -1;
+    }
+    *L->user_error = on_mujoco_error;
     while (k < k_end && !c->done) {
         double angle = L->qpos[0];
         double cp = encoder_read(e, angle, noise, k - k0);
@@ -177,6 +216,9 @@ int64_t twin_loop_chunk(const loop_t *L, controller_t *c, const encoder_t *e, co
         memcpy(sens + (size_t)(k - k0) * (size_t)nsd, L->sensordata, row);
         k++;
     }
+    *L->user_error = previous;
+    error_jump = NULL;
     *n_rec = j;
+    *k_failed = -1;
     return k;
 }

@@ -2,9 +2,16 @@
 
 Three fits, each from the run that shows its parameter best:
 
-1. **Motor, from an open-loop chirp run.** :func:`twin.identify.fit_second_order`
-   fits G(s) = b0 / (s^2 + a1 s + a0) from the command to the velocity (the
-   differentiated encoder on hardware). A DC motor with R, L, K, J and driver
+1. **Motor, from an identification run**: the open-loop chirp (``twin.run
+   --profile chirp``) or the closed-loop sweep (``--profile sweep``, the same
+   1-10 Hz band as an angle profile: the device's protocol plays motion
+   profiles only, so on the rig this is the experiment).
+   :func:`twin.identify.fit_second_order` fits G(s) = b0 / (s^2 + a1 s + a0)
+   from the logged command to the velocity (the differentiated encoder on
+   hardware); in closed loop the command is still the plant's input, so the
+   output-error fit holds (on the twin: K within 1 %, g 0.02 %, L 6 % of the
+   true values without friction). A regular or irregular run is refused: its
+   slow waves leave K and g unseparated (fits seen 0.9-1.25x). A DC motor with R, L, K, J and driver
    gain g has G(s) = (g K / (L J)) / (s^2 + (R / L) s + K^2 / (L J))
    (assets/simulator/README.md), so with R fixed (datasheet) and J from the
    model (the hinge's joint-space inertia, plant.hinge_inertia_kg_m2):
@@ -105,17 +112,29 @@ def motor_from_model(g: identify.SecondOrderModel, base: plant.MotorParams, iner
     return dataclasses.replace(base, inductance_h=inductance_h, torque_constant_n_m_a=k, driver_gain_v_per_unit=gain)
 
 
+IDENTIFICATION_PROFILES = ("chirp", "sweep")
+
+
+def identification_kind(run: rundata.RunData) -> str:
+    """'chirp' (open loop) or 'sweep' (closed loop) for a run fit_motor accepts; InputError otherwise."""
+    if run.meta.get("open_loop", run.meta.get("profile") == "chirp"):
+        return "chirp"
+    if run.meta.get("profile") == "sweep":
+        return "sweep"
+    raise InputError(f"{run.path}: the motor fit needs an identification run, the open-loop chirp or the closed-loop sweep "
+                     f"(twin.run / tools/capture.py --profile sweep), got profile {run.meta.get('profile')!r}")
+
+
 def fit_motor(chirp_run: str, base: plant.MotorParams, mount: plant.MountParams) -> MotorFit:
-    """Fit the motor to an open-loop chirp run folder (twin or hardware).
+    """Fit the motor to an identification run folder (twin or hardware): open-loop chirp or closed-loop sweep.
 
     Raises
     ------
     InputError
-        Not a run, not open loop, or a fit that is no motor.
+        Not a run, not an identification run, or a fit that is no motor.
     """
     run = rundata.read_run(chirp_run)
-    if not run.meta.get("open_loop", run.meta.get("profile") == "chirp"):
-        raise InputError(f"{chirp_run}: not an open-loop chirp run (meta.json open_loop is false)")
+    identification_kind(run)
     result = identify.fit_second_order(identify.load_trace(run.path))
     inertia = plant.hinge_inertia_kg_m2(plant.build_model(run.axis, base, mount))
     return MotorFit(motor=motor_from_model(result.model, base, inertia), model=result.model,
@@ -133,7 +152,7 @@ def refine_motor_for_friction(chirp_run: str, fit: MotorFit, friction_n_m: float
                               work_dir: str) -> MotorFit:
     """Take the friction's bias out of the chirp fit: one fixed-point step through the twin.
 
-    Coulomb friction is not in the linear G(s), so a chirp of a motor with
+    Coulomb friction is not in the linear G(s), so a chirp (or sweep) of a motor with
     friction fits slightly different coefficients (seen: with 2 mN m, L 6 %
     and g 3.5 % low, which then pulls the friction fit 20 % low). The twin
     with the fitted motor and friction is run on the same chirp and fitted the
@@ -165,13 +184,15 @@ def refine_motor_for_friction(chirp_run: str, fit: MotorFit, friction_n_m: float
     from twin import run as twin_run
 
     run = rundata.read_run(chirp_run)
+    kind = identification_kind(run)
     hw_trace = identify.load_trace(run.path)
     velocity = "encoder" if hw_trace.velocity_source == "encoder_rad" else "rate"
     motor = dataclasses.replace(fit.motor, coulomb_friction_n_m=friction_n_m)
     params = Path(work_dir) / "motor_refine.toml"
     params.write_text(motor_toml(motor, {}, "scratch: twin/calibrate.py refine_motor_for_friction"))
     out = Path(work_dir) / "chirp_refine"
-    argv = ["--profile", "chirp", "--axis", run.axis, "--no-imu", "--quiet", "--motor-params", str(params), "--out", str(out),
+    # The same experiment on the twin: the chirp in open loop, the sweep through the controller.
+    argv = ["--profile", kind, "--axis", run.axis, "--no-imu", "--quiet", "--motor-params", str(params), "--out", str(out),
             "--seed", str(int(run.meta.get("seed") or 0))]
     if run.meta.get("duration_s"):
         argv += ["--duration", repr(float(run.meta["duration_s"]))]

@@ -92,3 +92,35 @@ def chirp_frequency_hz(t_s, f0_hz: float = CHIRP_F0_HZ, f1_hz: float = CHIRP_F1_
     t = np.clip(np.asarray(t_s, dtype=float), 0.0, duration_s)
     f = f0_hz + (f1_hz - f0_hz) * t / duration_s
     return float(f) if f.ndim == 0 else f
+
+
+# The closed-loop sweep: the same 1-10 Hz linear sweep, as an ANGLE profile the
+# sequence controller tracks. The device's protocol plays motion profiles only
+# (no open-loop command playback), so on the rig this is the identification
+# experiment; the output-error fit of twin.identify uses the logged command as
+# its input, which is as valid in closed loop as in open loop. Velocity
+# amplitude 2 rad/s at every frequency (angle 0.32 rad at 1 Hz, 32 mrad at
+# 10 Hz): assumption, a level like the open-loop chirp's 2.7 rad/s peak, large
+# against the 0.08 rad/s rms of the differentiated encoder, small against the
+# 15 rad/s top of the gain table. 0.5 s raised-cosine tapers at both ends start
+# and end the table at rest.
+SWEEP_VELOCITY_RAD_S = 2.0
+SWEEP_TAPER_S = 0.5
+
+
+def sweep_angle_rad(t_s, duration_s: float = CHIRP_DURATION_S, f0_hz: float = CHIRP_F0_HZ, f1_hz: float = CHIRP_F1_HZ,
+                    velocity_rad_s: float = SWEEP_VELOCITY_RAD_S, taper_s: float = SWEEP_TAPER_S):
+    """Angle of the closed-loop identification sweep at times t_s (0 outside [0, duration]).
+
+    theta(t) = w(t) * V / (2 pi f(t)) * sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T))),
+    f(t) = f0 + (f1 - f0) t / T, w a raised-cosine taper over taper_s at each end.
+    """
+    if not (duration_s > 2 * taper_s and 0 < f0_hz < f1_hz and velocity_rad_s > 0):
+        raise InputError("sweep: need duration > 2 tapers, 0 < f0 < f1 and a positive velocity")
+    t = np.asarray(t_s, dtype=float)
+    tc = np.clip(t, 0.0, duration_s)
+    f = f0_hz + (f1_hz - f0_hz) * tc / duration_s
+    phase = 2.0 * np.pi * (f0_hz * tc + (f1_hz - f0_hz) * tc**2 / (2.0 * duration_s))
+    edge = np.clip(np.minimum(tc, duration_s - tc) / taper_s, 0.0, 1.0)
+    taper = 0.5 - 0.5 * np.cos(np.pi * edge)
+    return np.where((t >= 0) & (t <= duration_s), taper * velocity_rad_s / (2.0 * np.pi * f) * np.sin(phase), 0.0)

@@ -6,16 +6,23 @@ DIR/
   dataset.json           the configuration and seed (a rerun must match it)
   runs/run_0000/ ...     one run folder each (EuRoC layout under mav0/)
   manifest.json          every run's seed, drawn parameters and split
-  imu.parquet            all runs' IMU samples with ground truth, one row per sample
+  imu/split=SPLIT/run_0000.parquet
+                         each run's IMU samples with ground truth, one row per sample
 
 Each run's draws and seed come from SeedSequence([dataset seed, index]), so
 the dataset is byte-identical whatever the number of workers, and a rerun
-skips the runs already complete (run folders are renamed into place only when
-complete, so a killed build leaves none half-written).
+skips the runs already complete (run folders and Parquet files are renamed
+into place only when complete, so a killed build leaves none half-written).
 
-Parquet, not HDF5, for the consolidated file: it is columnar and compressed,
-read directly by pyarrow, pandas, polars and most ML data loaders, and its
-writer (pyarrow) already ships with rerun-sdk, where HDF5 would add h5py.
+Parquet, not HDF5: it is columnar and compressed, read directly by pyarrow,
+pandas, polars and most ML data loaders, and its writer (pyarrow) already
+ships with rerun-sdk, where HDF5 would add h5py. One file per run, written by
+the worker that made the run from the samples it holds (no CSV parsed, no
+serial merge at the end: a single merged file cost a fifth of the build),
+in a Hive-partitioned folder, which every one of those readers takes as one
+table with a ``split`` column: ``pyarrow.parquet.read_table("DIR/imu")``,
+``pandas.read_parquet("DIR/imu")``, ``polars.scan_parquet("DIR/imu/**/*.parquet",
+hive_partitioning=True)``; a filter on split reads only that folder.
 """
 
 from __future__ import annotations
@@ -171,8 +178,66 @@ def run_folder(root: Path, index: int) -> Path:
     return root / "runs" / f"run_{index:04d}"
 
 
+IMU_DIR = "imu"
+# The columns of each run's Parquet file, after run, wave, axis and timestamp_ns.
+IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+GROUNDTRUTH_COLUMNS = ("p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z",
+                       "b_w_x", "b_w_y", "b_w_z", "b_a_x", "b_a_y", "b_a_z")  # fmt: skip
+
+
+def piece_path(root: Path, index: int, split: str) -> Path:
+    return root / IMU_DIR / f"split={split}" / f"run_{index:04d}.parquet"
+
+
+def find_piece(root: Path, index: int) -> Path | None:
+    """The run's Parquet file in whichever split folder it is, or None."""
+    for split in SPLITS:
+        p = piece_path(root, index, split)
+        if p.exists():
+            return p
+    return None
+
+
+def imu_table(run: dict[str, Any], timestamp_ns: np.ndarray, imu_cols: np.ndarray, gt_cols: np.ndarray):
+    """One run's rows: IMU samples (N x 6) and ground truth (N x 16) as mav0's data.csv files hold them."""
+    import pyarrow as pa
+
+    from twin.filters import true_angle_rad
+
+    n = len(timestamp_ns)
+
+    def label(value: str):  # a constant string column, dictionary-encoded (as Parquet stores it anyway)
+        return pa.DictionaryArray.from_arrays(np.zeros(n, dtype=np.int8), pa.array([value]))
+
+    cols = {"run": np.full(n, run["index"], dtype=np.int32), "wave": label(run["wave"]), "axis": label(run["axis"]),
+            "timestamp_ns": np.asarray(timestamp_ns, dtype=np.int64)}
+    cols.update({name: imu_cols[:, j] for j, name in enumerate(IMU_COLUMNS)})
+    cols.update({name: gt_cols[:, j] for j, name in enumerate(GROUNDTRUTH_COLUMNS)})
+    cols["angle_rad"] = true_angle_rad(gt_cols[:, 3:7], run["axis"])
+    return pa.table(cols)
+
+
+def write_piece(root: Path, run: dict[str, Any], table) -> Path:
+    import pyarrow.parquet as pq
+
+    path = piece_path(root, run["index"], run["split"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, "wb") as f:
+        # Dictionary encoding only where it pays (the labels): tried on unique floats it costs 3x the write.
+        pq.write_table(table, f, compression="zstd", use_dictionary=["wave", "axis"])
+    return path
+
+
+def piece_from_folder(root: Path, run: dict[str, Any]) -> Path:
+    """The run's Parquet file from its run folder's CSV files (a run whose worker was stopped before writing it)."""
+    folder = run_folder(root, run["index"])
+    d = np.loadtxt(folder / "mav0/imu0/data.csv", delimiter=",", comments="#", ndmin=2)
+    g = np.loadtxt(folder / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#", ndmin=2)
+    return write_piece(root, run, imu_table(run, d[:, 0].astype(np.int64), d[:, 1:], g[:, 1:]))
+
+
 def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
-    """Make one run folder (in a worker process). Returns the run with its wall time."""
+    """Make one run folder and its Parquet file (in a worker process). Returns the run with its wall time."""
     from twin import run as twin_run
 
     root_p = Path(root)
@@ -182,8 +247,29 @@ def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
                 "--seed", str(run["seed"]), "--out", str(run_folder(root_p, run["index"])), "--quiet"]  # fmt: skip
         argv += parameter_files(run, Path(tmp))
         with contextlib.redirect_stdout(io.StringIO()):
-            twin_run.main(argv)
+            result = twin_run.run(argv)
+    s, pose = result.imu_samples, result.pose
+    if s is None:  # a streamed (long) run keeps no samples in memory
+        piece_from_folder(root_p, run)
+    else:  # the very arrays mav0's data.csv files were written from
+        gt = np.column_stack([pose["p_RS_R"], pose["q_RS"], pose["v_RS_R"], s.gyro_bias_rad_s, s.accel_bias_m_s2])
+        write_piece(root_p, run, imu_table(run, s.timestamps_ns(), np.column_stack([s.gyro_rad_s, s.accel_m_s2]), gt))
     return {**run, "wall_s": time.perf_counter() - t0}
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this worker when the build that started it is gone (killed, say).
+
+    A process pool's workers otherwise wait for work forever once their parent dies.
+    """
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def execute(executor: str, workers: int, address: str | None, root: Path, todo: list[dict[str, Any]]):
@@ -195,7 +281,7 @@ def execute(executor: str, workers: int, address: str | None, root: Path, todo: 
     if not todo:
         return
     if executor == "local":
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(build_run, str(root), r) for r in todo]
             for fut in as_completed(futures):
                 yield fut.result()
@@ -218,37 +304,17 @@ def execute(executor: str, workers: int, address: str | None, root: Path, todo: 
         ray.shutdown()
 
 
-def consolidate(root: Path, runs: list[dict[str, Any]], split_of: list[str]) -> Path:
-    """imu.parquet: every run's IMU samples and ground truth, in run order."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from twin.filters import true_angle_rad
-
-    tables = []
+def place_pieces(root: Path, runs: list[dict[str, Any]]) -> Path:
+    """Every run's Parquet file present and in its split's folder (a dataset grown by --runs changes the splits)."""
     for run in runs:
-        folder = run_folder(root, run["index"])
-        d = np.loadtxt(folder / "mav0/imu0/data.csv", delimiter=",", comments="#", ndmin=2)
-        g = np.loadtxt(folder / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#", ndmin=2)
-        n = len(d)
-        cols = {
-            "run": np.full(n, run["index"], dtype=np.int32),
-            "split": [split_of[run["index"]]] * n,
-            "wave": [run["wave"]] * n,
-            "axis": [run["axis"]] * n,
-            "timestamp_ns": d[:, 0].astype(np.int64),
-        }
-        for j, name in enumerate(("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")):
-            cols[name] = d[:, 1 + j]
-        for j, name in enumerate(("p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z",
-                                  "b_w_x", "b_w_y", "b_w_z", "b_a_x", "b_a_y", "b_a_z")):  # fmt: skip
-            cols[name] = g[:, 1 + j]
-        cols["angle_rad"] = true_angle_rad(g[:, 4:8], run["axis"])
-        tables.append(pa.table(cols))
-    path = root / "imu.parquet"
-    with atomic_file(path, "wb") as f:
-        pq.write_table(pa.concat_tables(tables), f, compression="zstd")
-    return path
+        p = find_piece(root, run["index"])
+        want = piece_path(root, run["index"], run["split"])
+        if p is None:
+            piece_from_folder(root, run)
+        elif p != want:
+            want.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(p, want)
+    return root / IMU_DIR
 
 
 def check_root(root: Path, cfg: dict[str, Any]) -> None:
@@ -258,7 +324,7 @@ def check_root(root: Path, cfg: dict[str, Any]) -> None:
         old = json.loads(marker.read_text())
         if old.get("config") != cfg:
             raise InputError(f"{root}: holds another dataset (its dataset.json has another configuration or seed)")
-    elif root.exists() and any(p.name not in ("runs",) and not p.name.startswith(".") for p in root.iterdir()):
+    elif root.exists() and any(p.name not in ("runs", IMU_DIR) and not p.name.startswith(".") for p in root.iterdir()):
         raise InputError(f"{root}: not empty and not a dataset; choose a new folder")
 
 
@@ -283,9 +349,14 @@ def main(argv: list[str] | None = None) -> int:
     (root / "runs").mkdir(parents=True, exist_ok=True)
     with atomic_file(root / "dataset.json") as f:
         json.dump({"config": cfg}, f, indent=2)
-    runs = [draw_run(cfg, i) for i in range(args.runs)]
+    split_of = splits(cfg, args.runs)
+    runs = [{**draw_run(cfg, i), "split": split_of[i]} for i in range(args.runs)]
     todo = [r for r in runs if not (run_folder(root, r["index"]) / "meta.json").exists()]
     for stale in (root / "runs").glob(".run_*"):  # a killed build's partial folders
+        shutil.rmtree(stale, ignore_errors=True)
+    for stale in (root / IMU_DIR).glob("*/.*.tmp"):  # and partial Parquet files
+        stale.unlink()
+    for stale in root.glob(".params.*"):  # and the parameter files of the runs it was making
         shutil.rmtree(stale, ignore_errors=True)
     print(f"{args.runs} runs, {len(runs) - len(todo)} already complete; building {len(todo)} with {args.workers} worker(s)")
     t0 = time.perf_counter()
@@ -302,17 +373,17 @@ def main(argv: list[str] | None = None) -> int:
             print(line, file=sys.stderr, flush=True)
     if todo and tty:
         print(file=sys.stderr)
-    split_of = splits(cfg, args.runs)
+    parquet = place_pieces(root, runs)
     manifest = {
         "config": cfg,
-        "runs": [{**r, "folder": str(run_folder(Path("."), r["index"])), "split": split_of[r["index"]]} for r in runs],
+        "runs": [{**r, "folder": str(run_folder(Path("."), r["index"])),
+                  "imu": str(piece_path(Path("."), r["index"], r["split"]))} for r in runs],
     }
     with atomic_file(root / "manifest.json") as f:
         json.dump(manifest, f, indent=2)
-    parquet = consolidate(root, runs, split_of)
     wall = time.perf_counter() - t0
     total = sum(r["duration_s"] for r in todo)
-    print(f"wrote {root}/manifest.json and {parquet} ({total:.0f} simulated s in {wall:.1f} s: {total / max(wall, 1e-9):.1f}x real time)")
+    print(f"wrote {root}/manifest.json and {parquet}/ ({total:.0f} simulated s in {wall:.1f} s: {total / max(wall, 1e-9):.1f}x real time)")
     return 0
 
 

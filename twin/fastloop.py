@@ -61,11 +61,13 @@ class Loop(ctypes.Structure):
         ("trace_every", ctypes.c_int64),
         ("gain", ctypes.c_double),
         ("timestep", ctypes.c_double),
+        ("user_error", ctypes.c_void_p),
     ]
 
 
 _lib = None
 _mj_step_addr = None
+_user_error_addr = None
 
 
 def _cache_dir() -> Path:
@@ -125,19 +127,34 @@ def _libmujoco_path() -> Path:
 
 def load():
     """(the loaded library, the address of mj_step): built and opened once per process."""
-    global _lib, _mj_step_addr
+    global _lib, _mj_step_addr, _user_error_addr
     if _lib is None:
         lib = ctypes.CDLL(str(build()))
         f = lib.twin_loop_chunk
         f.restype = ctypes.c_int64
         f.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Controller), ctypes.POINTER(EncoderState),
                       ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
-                      ctypes.POINTER(ctypes.c_int64)]
+                      ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_int64)]
+        lib.twin_last_error.restype = ctypes.c_char_p
+        lib.twin_last_error.argtypes = []
         # The same file the bindings loaded, so dlopen returns that very library (one MuJoCo in the process).
         mj = ctypes.CDLL(str(_libmujoco_path()))
         _mj_step_addr = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
+        # The global handler variable itself: the loop points it at its own handler while it runs.
+        _user_error_addr = ctypes.addressof(ctypes.c_void_p.in_dll(mj, "mju_user_error"))
         _lib = lib
     return _lib, _mj_step_addr
+
+
+def user_error_address() -> int:
+    """The address of libmujoco's ``mju_user_error`` variable (load() first)."""
+    load()
+    return _user_error_addr
+
+
+def mujoco_error(lib) -> Exception:
+    """A fatal MuJoCo error from the compiled loop, as the bindings raise it from mj_step (mujoco.FatalError)."""
+    return mujoco.FatalError(lib.twin_last_error().decode(errors="replace"))
 
 
 def available() -> bool:

@@ -24,7 +24,10 @@ The chain, per sensor (gyroscope and accelerometer), follows the chip:
    ``w = (I + diag(s_g)) (I + M_g) w_S + G f_S`` and
    ``f = (I + diag(s_a)) (I + M_a) f_S``, with per-axis scale-factor errors s,
    small-angle misalignment M (off-diagonal terms; row i from axis i's sigma)
-   and the gyro's g-sensitivity matrix G (row i from axis i's sigma).
+   and the gyro's g-sensitivity matrix G (row i from axis i's sigma). A
+   parameter file may fix any of them instead (gyro_turn_on_bias_rad_s,
+   *_scale_factor_pct, *_misalignment_rad, ...: a static-pose calibration's
+   fit, twin/imu_calibration.py); they are still drawn, then replaced.
 4. **Bias** ``b = turn-on + Gauss-Markov + random walk``, the last two stepped
    once per sample at the sensor's period 1/odr_hz (exact discretisation).
 5. **White noise** added after the filter, at the output rate, with sigma
@@ -98,6 +101,18 @@ _PER_AXIS_NONNEGATIVE = (
     "accel_turn_on_bias_sigma_m_s2", "accel_scale_factor_sigma_pct", "accel_misalignment_sigma_rad",
 )
 _PER_AXIS_POSITIVE = ("gyro_bias_correlation_time_s", "accel_bias_correlation_time_s")
+# Optional fixed constant errors (a calibration's fit, tools/calibrate.py
+# --static-poses) and how many numbers each takes. Absent (None): drawn per seed.
+FIXED_ERROR_LENGTHS = {
+    "gyro_turn_on_bias_rad_s": 3, "accel_turn_on_bias_m_s2": 3,
+    "gyro_scale_factor_pct": 3, "accel_scale_factor_pct": 3,
+    "gyro_misalignment_rad": 6, "accel_misalignment_rad": 6,
+    "gyro_g_sensitivity_rad_s_per_m_s2_rows": 9,
+}
+# The (row, column) of the misalignment matrix M that each of the six numbers
+# of *_misalignment_rad fills: xy, xz, yx, yz, zx, zy. Row i, column j: how
+# much of the input along axis j the axis i reads (rad).
+MISALIGNMENT_ENTRIES = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,6 +175,19 @@ class ImuParams:
         Sigma of the scale-factor error, percent.
     accel_misalignment_sigma_rad : tuple of 3 floats
         Sigma of each of the two small misalignment angles of each axis.
+    gyro_turn_on_bias_rad_s, accel_turn_on_bias_m_s2 : tuple of 3 floats or None
+        Fixed turn-on biases replacing the draws (None: drawn from the sigma).
+    gyro_scale_factor_pct, accel_scale_factor_pct : tuple of 3 floats or None
+        Fixed scale-factor errors s, percent (the matrix's 1 + s / 100).
+    gyro_misalignment_rad, accel_misalignment_rad : tuple of 6 floats or None
+        Fixed off-diagonal misalignment M, entries in MISALIGNMENT_ENTRIES
+        order (xy, xz, yx, yz, zx, zy).
+    gyro_g_sensitivity_rad_s_per_m_s2_rows : tuple of 9 floats or None
+        Fixed g-sensitivity matrix G, row-major (row = gyro axis).
+
+    The fixed values take the place of the drawn ones after the draws, so the
+    generator's sequence (and every per-sample draw) is the same with or
+    without them.
     """
 
     gyro_range_dps: int
@@ -187,6 +215,13 @@ class ImuParams:
     accel_turn_on_bias_sigma_m_s2: tuple[float, float, float]
     accel_scale_factor_sigma_pct: tuple[float, float, float]
     accel_misalignment_sigma_rad: tuple[float, float, float]
+    gyro_turn_on_bias_rad_s: tuple[float, float, float] | None = None
+    accel_turn_on_bias_m_s2: tuple[float, float, float] | None = None
+    gyro_scale_factor_pct: tuple[float, float, float] | None = None
+    accel_scale_factor_pct: tuple[float, float, float] | None = None
+    gyro_misalignment_rad: tuple[float, ...] | None = None
+    accel_misalignment_rad: tuple[float, ...] | None = None
+    gyro_g_sensitivity_rad_s_per_m_s2_rows: tuple[float, ...] | None = None
 
 
 def load_imu(path: str | Path | None = None) -> ImuParams:
@@ -261,6 +296,14 @@ def check_imu(params: ImuParams, where: str = "ImuParams") -> None:
             refuse(key, "must be positive")
         if any(v < 0 for v in value):
             refuse(key, "must not be negative")
+    for key, n in FIXED_ERROR_LENGTHS.items():
+        value = getattr(p, key)
+        if value is None:
+            continue
+        if not isinstance(value, tuple) or len(value) != n or not all(math.isfinite(v) for v in value):
+            refuse(key, f"must have {n} finite numbers")
+        if key.endswith("_scale_factor_pct") and not all(v > -100.0 for v in value):
+            refuse(key, "must be above -100 % (a sensor that still reads its axis)")
 
 
 def accel_bandwidth_divisor(params: ImuParams) -> int | None:
@@ -296,6 +339,7 @@ def ideal(params: ImuParams) -> ImuParams:
         clock_drift_ppm=0.0,
         clock_offset_s=0.0,
         **{key: zeros for key in _PER_AXIS_NONNEGATIVE},
+        **{key: None for key in FIXED_ERROR_LENGTHS},
     )
 
 
@@ -501,6 +545,14 @@ def _first_order(phi: np.ndarray, first: np.ndarray, innovations: np.ndarray) ->
     return out, nxt
 
 
+def misalignment_matrix(entries) -> np.ndarray:
+    """The 3 x 3 misalignment M (zero diagonal) from its six off-diagonal numbers (MISALIGNMENT_ENTRIES order)."""
+    m = np.zeros((3, 3))
+    for (i, j), v in zip(MISALIGNMENT_ENTRIES, entries, strict=True):
+        m[i, j] = v
+    return m
+
+
 class Max21100:
     """A MAX21100 fed with true readings at the loop rate, chunk by chunk.
 
@@ -518,9 +570,9 @@ class Max21100:
     Attributes
     ----------
     gyro_turn_on_bias_rad_s, accel_turn_on_bias_m_s2 : array (3,)
-        The drawn constant biases.
+        The constant biases (drawn, or the parameters' fixed values).
     gyro_matrix, accel_matrix : array (3, 3)
-        The drawn (I + diag(scale error)) (I + misalignment).
+        (I + diag(scale error)) (I + misalignment), drawn or fixed.
     gyro_g_sensitivity_rad_s_per_m_s2 : array (3, 3)
         The drawn g-sensitivity matrix.
     sample_rate_hz : float
@@ -562,6 +614,22 @@ class Max21100:
         accel_mis = off_diagonal(p.accel_misalignment_sigma_rad)
         self.gyro_g_sensitivity_rad_s_per_m_s2 = (
             np.asarray(p.gyro_g_sensitivity_sigma_rad_s_per_m_s2)[:, None] * rng.standard_normal((3, 3)))
+        # Fixed values (a calibration's fit) replace the draws only now: drawn
+        # anyway, the generator's sequence and every later draw stay the same.
+        if p.gyro_turn_on_bias_rad_s is not None:
+            self.gyro_turn_on_bias_rad_s = np.array(p.gyro_turn_on_bias_rad_s)
+        if p.accel_turn_on_bias_m_s2 is not None:
+            self.accel_turn_on_bias_m_s2 = np.array(p.accel_turn_on_bias_m_s2)
+        if p.gyro_scale_factor_pct is not None:
+            gyro_sf = np.array(p.gyro_scale_factor_pct) / 100.0
+        if p.accel_scale_factor_pct is not None:
+            accel_sf = np.array(p.accel_scale_factor_pct) / 100.0
+        if p.gyro_misalignment_rad is not None:
+            gyro_mis = misalignment_matrix(p.gyro_misalignment_rad)
+        if p.accel_misalignment_rad is not None:
+            accel_mis = misalignment_matrix(p.accel_misalignment_rad)
+        if p.gyro_g_sensitivity_rad_s_per_m_s2_rows is not None:
+            self.gyro_g_sensitivity_rad_s_per_m_s2 = np.array(p.gyro_g_sensitivity_rad_s_per_m_s2_rows).reshape(3, 3)
         self.gyro_matrix = (1.0 + gyro_sf)[:, None] * (np.eye(3) + gyro_mis)
         self.accel_matrix = (1.0 + accel_sf)[:, None] * (np.eye(3) + accel_mis)
 
@@ -816,6 +884,8 @@ def imu_toml(params: ImuParams, header: str = "", comments: dict[str, str] | Non
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
     lines += ["", "[imu]"]
     for field in dataclasses.fields(ImuParams):
+        if getattr(params, field.name) is None:  # an optional key that is absent
+            continue
         if field.name in comments:
             lines += [f"# {line}".rstrip() for line in comments[field.name].splitlines()]
         lines.append(f"{field.name} = {_toml_value(getattr(params, field.name))}")

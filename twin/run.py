@@ -12,6 +12,7 @@ final schedule slip.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -20,14 +21,14 @@ import numpy as np
 
 from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate, stream
 from twin import view as viewer  # the viewer options only; rerun loads only when one is given
-from twin.chirp import chirp_command
+from twin.chirp import CHIRP_DURATION_S, CHIRP_F0_HZ, CHIRP_F1_HZ, SWEEP_VELOCITY_RAD_S, chirp_command, sweep_angle_rad
 from twin.cli import atomic_dir
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
 from twin.errors import InputError
 from twin.params import as_dict
 
-NAMED_PROFILES = ("regular", "irregular", "static", "chirp")
+NAMED_PROFILES = ("regular", "irregular", "static", "chirp", "sweep")
 CONTROL_RATE_HZ = 10000  # section V
 
 
@@ -39,6 +40,13 @@ def build_profile(name: str, axis: str, duration_s: float | None, seed: int, wav
         t = profile.table_times(20.0 if duration_s is None else duration_s)
         zeros = np.zeros_like(t)
         return profile.MotionProfile(t, zeros, zeros, zeros, meta={"source": name})
+    if name == "sweep":  # the closed-loop identification sweep (twin/chirp.py), tracked by the controller
+        duration = CHIRP_DURATION_S if duration_s is None else duration_s
+        t = profile.table_times(duration)
+        prof = profile.from_samples(t, sweep_angle_rad(t, duration), source="sweep")
+        return profile.MotionProfile(prof.time_s, prof.angle_rad, prof.rate_rad_s, prof.accel_rad_s2,
+                                     meta={"source": "sweep", "law": "twin.chirp.sweep_angle_rad", "f0_hz": CHIRP_F0_HZ,
+                                           "f1_hz": CHIRP_F1_HZ, "velocity_rad_s": SWEEP_VELOCITY_RAD_S})
     if not name.lower().endswith(".csv") and not Path(name).exists():
         raise InputError(f"unknown profile '{name}': use {', '.join(NAMED_PROFILES)} or a CSV file")
     prof = csvio.read_user_profile(name)
@@ -66,7 +74,7 @@ def synthesise_imu(trace: simulate.Trace, params: imu.ImuParams, rng: np.random.
 
 
 def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool):
-    """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files)."""
+    """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files, the samples, the pose)."""
     samples, imu_model = synthesise_imu(trace, params, rng)
     frame = groundtruth.hinge_frame(model)
     # The rotor's angle and rate at the IMU's own sample times (linear between 10 kHz rows).
@@ -83,12 +91,12 @@ def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.ran
         "drawn_errors": imu_model.drawn_errors(),
         "saturation": euroc.saturation_counts(samples),
     }
-    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose)
+    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose), samples, pose
 
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="python -m twin.run", description=__doc__.splitlines()[0])
-    parser.add_argument("--profile", default="regular", help="regular, irregular, static, chirp or a CSV with time_s,angle_rad (default regular)")
+    parser.add_argument("--profile", default="regular", help="regular, irregular, static, chirp (open-loop command sweep), sweep (closed-loop angle sweep) or a CSV with time_s,angle_rad (default regular)")
     parser.add_argument("--axis", default="pitch", help="pitch (IMU y on the motor axis) or roll (IMU x on it); default pitch")
     parser.add_argument("--duration", type=float, default=None, help="seconds (default 20; a CSV profile's own length)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (irregular phases, encoder noise); default 0")
@@ -143,9 +151,20 @@ def run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params
     }
 
 
+@dataclasses.dataclass
+class RunResult:
+    """What :func:`run` wrote, with the IMU's samples and pose as written (None when streamed or --no-imu)."""
+
+    out: Path
+    trace: simulate.Trace
+    meta: dict
+    imu_samples: imu.ImuSamples | None
+    pose: dict | None
+
+
 def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast, imu_params, imu_seed, mount,
                       encoder_params, controller_params):
-    """The run with every 10 kHz row kept in memory, written at the end. Returns (trace, meta)."""
+    """The run with every 10 kHz row kept in memory, written at the end. Returns (trace, meta, samples, pose)."""
     trace = simulate.run_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show,
                               fast=fast)
     if show and sys.stderr.isatty():
@@ -157,9 +176,9 @@ def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_ever
         reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
         full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
         tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
-    imu_meta, extra_writers = None, []
+    imu_meta, extra_writers, samples, pose = None, [], None, None
     if not args.no_imu:
-        imu_meta, write_imu = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
+        imu_meta, write_imu, samples, pose = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
         extra_writers.append(write_imu)
     meta = run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
     trace_cols = {
@@ -173,10 +192,16 @@ def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_ever
         "command": trace.column("command"),
     }
     runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers)
-    return trace, meta
+    return trace, meta, samples, pose
 
 
 def main(argv: list[str] | None = None) -> int:
+    run(argv)
+    return 0
+
+
+def run(argv: list[str] | None = None) -> RunResult:
+    """`python -m twin.run` with these arguments; returns what it wrote (twin.dataset uses the samples)."""
     args = parse_args(argv)
     ship.check_axis(args.axis)
     if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
@@ -210,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         driver = SequenceController(controller_params, prof.angle_rad)
     fast = False if args.python_loop else "auto"
+    samples = pose = None
     if args.stream or prof.duration_s > stream.STREAM_ABOVE_S:
         # Long runs: each second written as it is simulated (twin/stream.py), so memory stays bounded.
         with atomic_dir(out) as tmp:
@@ -222,8 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         if show and sys.stderr.isatty():
             print(file=sys.stderr)
     else:
-        trace, meta = _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast, imu_params,
-                                        imu_seed, mount, encoder_params, controller_params)
+        trace, meta, samples, pose = _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast,
+                                                       imu_params, imu_seed, mount, encoder_params, controller_params)
         tracking = meta["tracking"]
     print(f"wrote {out}  ({trace.cycles} cycles at 10 kHz in {trace.wall_s:.2f} s)")
     sat = {k: v for k, v in (meta["saturation"]["imu_samples"] or {}).items() if v}
@@ -235,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
               + ("" if trace.finished else "; the profile did NOT finish within twice its length"))
     if recorder is not None:
         recorder.record([out])
-    return 0
+    return RunResult(out, trace, meta, samples, pose)
 
 
 if __name__ == "__main__":

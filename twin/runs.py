@@ -5,10 +5,26 @@
     RUN/trace.csv    the controller trace (1 kHz by default)
 
 The folder is written into a temporary sibling and renamed when complete.
+
+Time base (meta.json). Every run says which clock its ``time_s`` is on, by
+one rule (:func:`time_base`):
+
+- ``"cycles"``: the controller's 10 kHz cycle counter, time = cycle x 1e-4 s.
+  A twin run is on it by construction; twin.run writes no key for it, the
+  source ``"twin"`` says it (old twin folders are therefore read right too);
+- ``"device_cycles"``: the device's own cycle counter, as capture writes it
+  (``capture.clock.time_base``; tick / rate with the tick jumps repaired):
+  the same cycles the twin counts, on the rig's crystal;
+- ``"foreign"``: any other clock (an imported third-party log, twin.synthetic's
+  fixtures); also the reading of a folder without the key that is not a twin run.
+
+Two runs on a cycle clock ("cycles" or "device_cycles") share it: they need no
+clock fit (twin.compare).
 """
 
 from __future__ import annotations
 
+import functools
 import platform
 import subprocess
 from pathlib import Path
@@ -21,6 +37,26 @@ from twin.cli import atomic_dir
 from twin.params import REPO_DIR
 
 TRACE_COLUMNS = ("time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad", "rate_rad_s", "command")
+
+
+TIME_BASE_CYCLES = "cycles"  # the twin's: time = cycle x 1e-4 s
+TIME_BASE_DEVICE_CYCLES = "device_cycles"  # a capture's: the device's tick counter, jumps repaired
+TIME_BASE_FOREIGN = "foreign"  # another clock: a logger's, a synthetic fixture's
+CYCLE_TIME_BASES = (TIME_BASE_CYCLES, TIME_BASE_DEVICE_CYCLES)
+
+
+def time_base(meta: dict[str, Any]) -> str:
+    """The clock a run's time_s is on (the rule of this module's docstring).
+
+    An explicit ``time_base`` (top level, or a capture's ``capture.clock.time_base``)
+    wins; without one, a twin run is on ``"cycles"`` and anything else ``"foreign"``.
+    """
+    explicit = meta.get("time_base")
+    if explicit is None:
+        explicit = ((meta.get("capture") or {}).get("clock") or {}).get("time_base")
+    if explicit is not None:
+        return str(explicit)
+    return TIME_BASE_CYCLES if meta.get("source") == "twin" else TIME_BASE_FOREIGN
 
 
 def versions() -> dict[str, str]:
@@ -38,8 +74,13 @@ def versions() -> dict[str, str]:
     }
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str | None:
-    """The checkout's commit (with '-dirty' for local changes), or None outside git."""
+    """The checkout's commit (with '-dirty' for local changes), or None outside git.
+
+    Asked once per process: two git commands cost a few ms each, paid by every
+    run of a dataset worker otherwise.
+    """
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_DIR, capture_output=True, text=True, timeout=5)
         if rev.returncode != 0:

@@ -323,9 +323,11 @@ class _CompiledStepper:
             mj_step=mj_step_addr, model=model._address, data=data._address,
             qpos=data.qpos.ctypes.data, qvel=data.qvel.ctypes.data, ctrl=data.ctrl.ctypes.data,
             sensordata=data.sensordata.ctypes.data, nsensordata=model.nsensordata, trace_every=trace_every,
-            gain=gain, timestep=model.opt.timestep,
+            gain=gain, timestep=model.opt.timestep, user_error=fastloop.user_error_address(),
         )
         self._n_rec = ctypes.c_int64()
+        self._k_failed = ctypes.c_int64()
+        self._fastloop = fastloop
 
     def advance(self, k0: int, k_end: int, sens: np.ndarray, rec: np.ndarray) -> tuple[int, int]:
         """As _PythonStepper.advance; sens and rec must be C-contiguous float64 with room for the chunk."""
@@ -336,7 +338,14 @@ class _CompiledStepper:
         noise = np.array(enc.peek_noise(k_end - k0)) if enc._noise else None
         k = self.lib.twin_loop_chunk(ctypes.byref(self.loop), ctypes.byref(self.c), ctypes.byref(self.e),
                                      None if noise is None else noise.ctypes.data,
-                                     k0, k_end, sens.ctypes.data, rec.ctypes.data, ctypes.byref(self._n_rec))
+                                     k0, k_end, sens.ctypes.data, rec.ctypes.data, ctypes.byref(self._n_rec),
+                                     ctypes.byref(self._k_failed))
+        if k < 0:  # a fatal MuJoCo error in mj_step: raise what the Python loop's mj_step raises, state as it leaves it
+            k = self._k_failed.value
+            if noise is not None:
+                enc.use_noise(k - k0 + 1)
+            self.finish(k)
+            raise self._fastloop.mujoco_error(self.lib)
         if noise is not None:
             enc.use_noise(k - k0)
         if isinstance(self.controller, CommandPlayback):
