@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from twin import dataset, filters
+from twin.cli import run_main
 from twin.filters.__main__ import evaluate_run, load_run
 from twin.params import default_path
 
@@ -205,7 +206,7 @@ def test_unknown_executor(tmp_path, capsys):
     assert "unknown executor 'slurm'" in capsys.readouterr().err
 
 
-def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits(tmp_path):
+def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits(tmp_path, capsys):
     """A run whose Parquet file was lost gets it back from its CSVs, byte for byte; more runs re-split the old ones."""
     cfg = config(tmp_path, duration_s="1.0")
     out = tmp_path / "d"
@@ -221,3 +222,6 @@ def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits
     files = sorted(p.relative_to(out).as_posix() for p in (out / "imu").rglob("*.parquet"))
     assert files == sorted(r["imu"] for r in grown["runs"])  # each run once, in its (new) split's folder
     assert [r["split"] for r in grown["runs"]] == dataset.splits(dataset.load_config(cfg), 8)
+    # Fewer runs than the folder holds is refused: the Parquet folder would still read as all of them.
+    assert run_main(dataset.main, ["--runs", "5", "--out", str(out), "--workers", "1", "--config", str(cfg)]) == 2
+    assert "--runs must be at least 8" in capsys.readouterr().err

@@ -349,6 +349,10 @@ def main(argv: list[str] | None = None) -> int:
     (root / "runs").mkdir(parents=True, exist_ok=True)
     with atomic_file(root / "dataset.json") as f:
         json.dump({"config": cfg}, f, indent=2)
+    built = [int(p.name[4:]) for p in (root / "runs").glob("run_[0-9]*") if (p / "meta.json").exists()]
+    if built and max(built) >= args.runs:
+        # imu/ reads as one table: runs left out of the manifest would still be in it.
+        raise InputError(f"{root}: holds runs up to run_{max(built):04d}; --runs must be at least {max(built) + 1} (or choose a new folder)")
     split_of = splits(cfg, args.runs)
     runs = [{**draw_run(cfg, i), "split": split_of[i]} for i in range(args.runs)]
     todo = [r for r in runs if not (run_folder(root, r["index"]) / "meta.json").exists()]

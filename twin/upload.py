@@ -36,7 +36,7 @@ EXIT_DEVICE = 1
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="tools/upload.py", description=__doc__.splitlines()[0])
     parser.add_argument("--port", required=True, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
-    parser.add_argument("--profile", required=True, help="regular, irregular, static or a CSV with time_s,angle_rad")
+    parser.add_argument("--profile", required=True, help="regular, irregular, static, sweep (motor identification) or a CSV with time_s,angle_rad")
     parser.add_argument("--axis", default="pitch", help="pitch or roll, for a named profile (default pitch)")
     parser.add_argument("--duration", type=float, default=None, help="seconds of profile (default 20; a CSV's own length)")
     parser.add_argument("--seed", type=int, default=0, help="seed of an irregular profile's phases (default 0)")
