@@ -132,3 +132,101 @@ def test_rrd_side_by_side(runs, tmp_path):
     assert run_main(compare.main, [str(runs["hw"]), str(runs["twin"]), "--out", str(tmp_path / "c"), "--rrd", str(rrd)]) == 0
     assert rrd.stat().st_size > 0
     assert rundata.read_run(runs["hw"]).groundtruth is None  # the synthetic hardware has no ground truth
+
+
+# ---- the clock rule: shared cycle clock, or a fit that needs the same physics (issue 8) ----------
+
+K_FACTOR, FRICTION_N_M, GYRO_NOISE_FACTOR = 1.10, 0.002, 2.0  # issue 8's perturbed rig (as tests/test_calibrate.py)
+
+
+def _edited(src, dst, key: str, value: str):
+    import re
+
+    text, n = re.subn(rf"^{key} = .*$", f"{key} = {value}", src.read_text(), flags=re.M)
+    assert n == 1, key
+    dst.write_text(text)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def perturbed(runs):
+    """A SYNTHETIC rig with every perturbation, logged on a foreign clock (7 ms late, 50 ppm fast)."""
+    from twin import imu, plant
+    from twin.params import default_path
+
+    root = runs["root"]
+    base = plant.load_motor()
+    motor_k = _edited(default_path("motor"), root / "motor_k.toml", "torque_constant_n_m_a", repr(base.torque_constant_n_m_a * K_FACTOR))
+    motor = _edited(motor_k, root / "motor_kf.toml", "coulomb_friction_n_m", repr(FRICTION_N_M))
+    noise = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    imu_file = _edited(default_path("imu"), root / "imu_n.toml", "gyro_noise_density_rad_s_rthz", f"[{noise!r}, {noise!r}, {noise!r}]")
+    files = ["--motor-params", str(motor), "--imu-params", str(imu_file)]
+    src = root / "twin_perturbed"
+    assert twin_run.main(["--profile", "regular", "--duration", "20", "--out", str(src), "--quiet", *files]) == 0
+    pert = {"torque_constant": K_FACTOR, "coulomb_friction_n_m": FRICTION_N_M, "gyro_noise": GYRO_NOISE_FACTOR}
+    hw = synthetic.hardware_like(src, root / "hw_perturbed_synthetic", offset_s=OFFSET_S, drift_ppm=DRIFT_PPM, perturbations=pert)
+    # The calibrated twin, stood in for by the TRUE parameter files: the same command again.
+    calibrated = root / "twin_calibrated"
+    assert twin_run.main(["--profile", "regular", "--duration", "20", "--out", str(calibrated), "--quiet", *files]) == 0
+    return {"hw": hw, "calibrated": calibrated}
+
+
+def test_time_bases_of_twin_and_synthetic_runs(runs):
+    from twin import runs as run_folder
+
+    assert run_folder.time_base(json.loads((runs["twin"] / "meta.json").read_text())) == "cycles"
+    hw_meta = json.loads((runs["hw"] / "meta.json").read_text())
+    assert run_folder.time_base(hw_meta) == "foreign" and hw_meta["synthetic"]
+    assert run_folder.time_base({"source": "hardware"}) == "foreign"  # an old folder without the key
+    assert run_folder.time_base({"source": "hardware", "capture": {"clock": {"time_base": "device_cycles"}}}) == "device_cycles"
+    # One clock per log: the reference and the steps moved with the measurements.
+    hw, twin = rundata.read_run(runs["hw"]), rundata.read_run(runs["twin"])
+    t = hw.trace["time_s"]
+    expected = np.interp(t / (1 + DRIFT_PPM * 1e-6) - OFFSET_S, twin.trace["time_s"], twin.trace["reference_rad"])
+    np.testing.assert_allclose(hw.trace["reference_rad"], expected, atol=1e-12)
+    i = np.searchsorted(twin.trace["time_s"], t / (1 + DRIFT_PPM * 1e-6) - OFFSET_S, side="right") - 1
+    np.testing.assert_array_equal(hw.trace["step_index"], twin.trace["step_index"][np.clip(i, 0, None)])
+
+
+def test_twin_against_twin_is_on_the_shared_cycle_clock(runs):
+    _, _, al, result = compare.compare(runs["twin2"], runs["twin"])
+    assert al.method == alignment.METHOD_CYCLE and result["alignment"]["method"] == "shared cycle clock"
+    assert result["physics"]["lag_s"] == 0.0 and result["physics"]["apparent_drift_ppm"] == 0.0
+    assert result["slip"]["a"] == result["slip"]["b"]
+    # Forcing the fit on the same pair gives the same zeros, by the other method.
+    _, _, al, _ = compare.compare(runs["twin2"], runs["twin"], align="signal")
+    assert al.method == alignment.METHOD_SIGNAL and al.offset_s == 0.0 and al.drift_ppm == 0.0
+
+
+def test_nominal_twin_against_a_perturbed_foreign_clock_log(runs, perturbed, capsys, tmp_path):
+    """The fit against a twin of other physics reads the slipping schedule as clock: flagged, not trusted."""
+    out = tmp_path / "cmp"
+    assert run_main(compare.main, [str(perturbed["hw"]), str(runs["twin"]), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())
+    al, ph = metrics["alignment"], metrics["physics"]
+    assert al["method"] == "signal cross-correlation" and "signal cross-correlation" in printed
+    assert ph["physics_differ"] and abs(ph["apparent_drift_ppm"]) > 1000  # seen: ~7500 ppm, not a crystal's
+    assert "physics differ" in ph["note"] and "calibrate" in ph["note"]
+    report = (out / "report.md").read_text()
+    assert "unbiased only against a twin of the same physics" in report and "SYNTHETIC" in report
+    assert "physics differ" in report and "schedule slip" in report
+    # The perturbed rig's schedule slips further behind than the nominal twin's.
+    assert metrics["slip"]["a"]["slip_s"] > metrics["slip"]["b"]["slip_s"] + 0.02
+    print(f"nominal twin: offset {al['offset_s'] * 1e3:.3f} ms, drift {al['drift_ppm']:.1f} ppm, "
+          f"slip hw {metrics['slip']['a']['slip_s'] * 1e3:.1f} ms vs twin {metrics['slip']['b']['slip_s'] * 1e3:.1f} ms")
+
+
+def test_calibrated_twin_recovers_the_foreign_clock(perturbed):
+    """Compare -> calibrate -> compare again: against the twin of the true physics the fit is the clock."""
+    _, _, al, result = compare.compare(perturbed["hw"], perturbed["calibrated"])
+    assert al.method == alignment.METHOD_SIGNAL
+    assert abs(al.offset_s - OFFSET_S) < 1e-3  # issue 8: within 1 ms
+    assert abs(al.drift_ppm - DRIFT_PPM) < 10.0  # issue 8: within 10 ppm
+    assert not result["physics"]["physics_differ"]
+    print(f"calibrated twin: offset {al.offset_s * 1e3:.3f} ms, drift {al.drift_ppm:.2f} ppm")
+
+
+def test_align_flag_is_checked(runs, capsys, tmp_path):
+    err = _one_line_exit_2(capsys, [str(runs["hw"]), str(runs["twin"]), "--align", "nope", "--out", str(tmp_path / "x")])
+    assert "--align" in err

@@ -26,6 +26,15 @@ The parabola is exact for a peak that is locally quadratic and biased by a
 small fraction of a sample otherwise; at 1 kHz that is a few microseconds,
 far inside the 1 ms the comparison needs (issue 8).
 
+When to fit. The fit is needed only between different clocks, and it is
+unbiased only between runs of the same physics: a rig that lags its profile
+and whose sequence controller slips (steps waiting at reversals) shows up as
+an offset and a drift too. Two runs on the controller's cycle clock (a twin
+run, a capture: twin/runs.py's time base) need no fit, :func:`shared_clock`;
+the cross-correlation of :func:`align` then measures the physics (how much
+the hardware lags and how fast its schedule falls behind), which is how
+twin.compare reports it.
+
 The reported offset is rounded to whole nanoseconds and the drift to 1e-3
 ppm, the resolution of the run folders' timestamps: two identical runs then
 align with exactly zero offset and drift, and their residuals are exactly zero
@@ -50,6 +59,8 @@ MIN_OVERLAP_S = 1.0  # less common time than this cannot be aligned meaningfully
 # Less motion than 10 counts of the 14-bit AS5048A (2 pi / 16384 rad each) is
 # encoder noise, not a feature to align on: a static run is taken as aligned.
 MIN_MOTION_RAD = 10 * 2 * np.pi / 16384
+METHOD_SIGNAL = "signal cross-correlation"  # the clocks fitted from the rotor angles (align)
+METHOD_CYCLE = "shared cycle clock"  # both runs on the controller's cycle counter: nothing to fit (shared_clock)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +83,8 @@ class Alignment:
         Common duration of the two signals once aligned.
     note : str
         Empty, or why the clocks were taken as equal (no motion).
+    method : str
+        METHOD_SIGNAL (fitted by :func:`align`) or METHOD_CYCLE (:func:`shared_clock`).
     """
 
     offset_s: float
@@ -81,6 +94,7 @@ class Alignment:
     whole_offset_s: float
     overlap_s: float
     note: str = ""
+    method: str = METHOD_SIGNAL
 
     def to_b_clock_s(self, time_a_s: np.ndarray) -> np.ndarray:
         """Times on A's clock as times on B's: t / (1 + drift) - offset."""
@@ -91,7 +105,7 @@ class Alignment:
 
     def as_dict(self) -> dict:
         """JSON-ready summary."""
-        return {"offset_s": self.offset_s, "drift_ppm": self.drift_ppm, "whole_record_offset_s": self.whole_offset_s,
+        return {"method": self.method, "offset_s": self.offset_s, "drift_ppm": self.drift_ppm, "whole_record_offset_s": self.whole_offset_s,
                 "overlap_s": self.overlap_s, "note": self.note, "windows": [{"centre_s": float(c), "offset_s": float(o)}
                                                          for c, o in zip(self.window_centres_s, self.window_offsets_s)]}
 
@@ -290,6 +304,27 @@ def align(time_a_s: np.ndarray, signal_a: np.ndarray, time_b_s: np.ndarray, sign
     drift_ppm = round(float(drift) * 1e6, 3)
     return Alignment(offset_s=offset_s + 0.0, drift_ppm=drift_ppm + 0.0, window_centres_s=centres_s, window_offsets_s=offsets_s,
                      whole_offset_s=whole, overlap_s=float(stop - start - abs(offset_s)))
+
+
+def shared_clock(time_a_s: np.ndarray, time_b_s: np.ndarray) -> Alignment:
+    """The alignment of two runs on one cycle clock: offset 0 and drift 0 by construction, nothing fitted.
+
+    Parameters
+    ----------
+    time_a_s, time_b_s : np.ndarray
+        The two runs' sample times (NaN ignored).
+
+    Returns
+    -------
+    Alignment
+        The identity, method METHOD_CYCLE, overlap the common span.
+    """
+    ta, tb = np.asarray(time_a_s, float), np.asarray(time_b_s, float)
+    ta, tb = ta[np.isfinite(ta)], tb[np.isfinite(tb)]
+    overlap = min(ta.max(), tb.max()) - max(ta.min(), tb.min()) if ta.size and tb.size else 0.0
+    return Alignment(offset_s=0.0, drift_ppm=0.0, window_centres_s=np.empty(0), window_offsets_s=np.empty(0),
+                     whole_offset_s=0.0, overlap_s=float(max(overlap, 0.0)), method=METHOD_CYCLE,
+                     note="both runs count the controller's 10 kHz cycles (twin/runs.py time base): no clock to fit")
 
 
 def synthetic_clock(time_s: np.ndarray, offset_s: float, drift_ppm: float) -> np.ndarray:

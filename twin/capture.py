@@ -289,8 +289,10 @@ class LinkStats:
                 expected = decim * (self._missing + 1)
                 corrected = self.last_tick + expected
                 self.time_jumps += 1
+                # time_s: where on the repaired time base (trace.csv's) the jump was taken out
                 self._fault("time_jump", host_ns, seq=frame.seq, tick_before=self._prev_raw_tick, tick_after=tick,
-                            jump_ticks=step - expected, jump_s=(step - expected) / self.control_rate_hz)
+                            jump_ticks=step - expected, jump_s=(step - expected) / self.control_rate_hz,
+                            time_s=corrected / self.control_rate_hz)
         self._prev_raw_tick = tick
         self._missing = 0
         if msg.status & P.ST_TX_OVERFLOW:
@@ -455,8 +457,9 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
         "time_jumps": stats.time_jumps,
         "device_overflows": stats.device_overflows,
         "truncated_tail_bytes": tail_bytes + cut_bytes,
+        # time_s = corrected tick / rate: the controller's cycle clock, the twin's (twin/runs.py).
         "clock": {"drift_ppm": None if drift is None else round(drift, 1), "time_scale": time_scale,
-                  "drift_limit_ppm": drift_limit_ppm},
+                  "drift_limit_ppm": drift_limit_ppm, "time_base": runs.TIME_BASE_DEVICE_CYCLES},
         "retries": end_notes.get("retries"),
         "last_good_seq": int(seq[-1]) if rows else None,
         "imu_samples": int(fresh.sum()),
@@ -466,6 +469,8 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
         "axis": axis,
         "profile": header.get("profile"),
         "seed": header.get("seed"),
+        # The uploaded table's length (a twin run of the same profile needs it; the trace runs on past it by the slip).
+        "duration_s": float(profile.duration_s) if profile is not None else None,
         "control_rate_hz": rate,
         "trace_rate_hz": rate // stats.decimation if stats.decimation else None,
         "device": info._asdict() if info is not None else None,
@@ -477,13 +482,45 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
         "versions": runs.versions(),
         "git_revision": runs.git_revision(),
     }
+    label = synthetic_label(info, header.get("label_synthetic"))
+    if label is not None:
+        meta["synthetic"] = label
     return meta, trace, telemetry, imu_log, profile_columns
 
 
+def synthetic_label(info: P.Info | None, text: str | None) -> dict | None:
+    """meta.json's "synthetic" entry of a capture, or None for a real rig.
+
+    A virtual device says what it is in its INFO reply (device_kind
+    DEVICE_VIRTUAL), so its captures are labelled whatever the user typed;
+    --label-synthetic TEXT adds what INFO cannot carry (the perturbations the
+    device was started with), and labels a capture whose INFO was lost.
+    """
+    virtual = info is not None and info.device_kind == P.DEVICE_VIRTUAL
+    if not virtual and not text:
+        return None
+    label = {"note": "SYNTHETIC: captured from the virtual device (twin/virtual_device.py: the twin behind a pty), "
+                     "not from the rig" if virtual else "SYNTHETIC: labelled so by --label-synthetic, not a real rig's log",
+             "device": "virtual device (INFO device_kind DEVICE_VIRTUAL)" if virtual else "unknown (no INFO)"}
+    if text:
+        try:
+            detail = json.loads(text)
+        except ValueError:
+            detail = text
+        label["perturbations" if isinstance(detail, dict) else "label"] = detail
+    return label
+
+
 def convert(raw_path: str | Path, out: str | Path, duration_s: float | None = None, profile=None,
-            imu_params_path=None, mount_path=None, axis: str | None = None, drift_limit_ppm: float = 1000.0):
-    """Decode a capture file into a run folder; returns (meta, stats)."""
+            imu_params_path=None, mount_path=None, axis: str | None = None, drift_limit_ppm: float = 1000.0,
+            label_synthetic: str | None = None):
+    """Decode a capture file into a run folder; returns (meta, stats).
+
+    label_synthetic: --label-synthetic's text, in place of the one the capture's header holds.
+    """
     header, records, cut = read_raw(raw_path)
+    if label_synthetic is not None:
+        header = {**header, "label_synthetic": label_synthetic}
     stats, tail = analyse(header, records, duration_s)
     axis = axis or header.get("axis") or "pitch"
     meta, trace, telemetry, imu_log, profile_columns = build_run(
@@ -514,6 +551,9 @@ def parse_args(argv):
     parser.add_argument("--retries", type=int, default=DEFAULT_RETRIES, help=f"resends of an unanswered command (default {DEFAULT_RETRIES})")
     parser.add_argument("--imu-params", default=None, help="MAX21100 TOML for the count scale and sensor.yaml (default assets/params/imu.toml)")
     parser.add_argument("--mount-params", default=None, help="mount TOML for T_BS (default assets/params/mount.toml)")
+    parser.add_argument("--label-synthetic", default=None, metavar="TEXT",
+                        help="label the run SYNTHETIC in meta.json with TEXT (a JSON object: its perturbations); "
+                             "a virtual device's captures are labelled without it")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     return parser.parse_args(argv)
 
@@ -576,7 +616,8 @@ def main(argv: list[str] | None = None) -> int:
     prof = _load_profile(a)
     imu.load_imu(a.imu_params)  # refuse a bad file before touching the port
     if a.from_raw is not None:
-        meta, stats = convert(a.from_raw, out, a.duration, prof, a.imu_params, a.mount_params, a.axis, a.drift_limit_ppm)
+        meta, stats = convert(a.from_raw, out, a.duration, prof, a.imu_params, a.mount_params, a.axis, a.drift_limit_ppm,
+                              a.label_synthetic)
         report(out, meta)
         return 0
     raw_path = Path(a.raw) if a.raw else out.with_name(out.name + ".cap")
@@ -587,7 +628,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     header = {"port": a.port, "duration_s": a.duration, "profile": a.profile, "axis": a.axis, "seed": a.seed,
               "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds"),
-              "host": "twin.capture", "protocol_version": P.PROTOCOL_VERSION}
+              "host": "twin.capture", "protocol_version": P.PROTOCOL_VERSION, "label_synthetic": a.label_synthetic}
     writer = RawWriter(raw_path, header)
     stats = LinkStats(a.duration)
     client = DeviceClient(port, on_raw=lambda d, t: writer.write(DIR_RX, d, t), on_frame=stats.add_frame,
@@ -659,6 +700,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def report(out: Path, meta: dict) -> None:
     c = meta["capture"]
+    if meta.get("synthetic"):
+        print(f"SYNTHETIC run: {meta['synthetic']['note']}")
     print(f"wrote {out}  ({c['telemetry_frames']} telemetry frames over {c['device_duration_s']:.3f} s of device time, "
           f"end: {c['end']})")
     counts = meta["fault_counts"]

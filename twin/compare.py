@@ -4,9 +4,16 @@
     python -m twin.compare HW_RUN TWIN_RUN --out cmp --rrd cmp/pair.rrd
     python -m twin.compare RUN_A RUN_B --tolerances my_compare.toml
 
-Aligns the first run (A) onto the second's (B) clock: the time offset from the
-cross-correlation of the rotor angles (sub-sample), the clock drift from the
-offsets in windows; both are reported and removed. Then writes to --out:
+Puts the first run (A) on the second's (B) clock, by the runs' time bases
+(twin/runs.py): two runs on the controller's cycle clock (twin runs, captures)
+share it, offset 0 and drift 0 ("shared cycle clock"); otherwise the time
+offset comes from the cross-correlation of the rotor angles (sub-sample) and
+the clock drift from the offsets in windows ("signal cross-correlation"),
+unbiased only against a twin of the same physics: calibrate first.
+--align signal|cycle forces one. The cross-correlation is reported either
+way as a physics diagnostic (how much A lags B, how fast A's schedule falls
+behind), with each run's schedule slip and a capture's clock facts (device
+clock vs host, tick-counter jumps repaired). Then writes to --out:
 
     report.md       the figures below and every number, with the verdict
     metrics.json    the same numbers, machine-readable (with the spectra and Allan curves)
@@ -30,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import alignment, comparison, rundata
+from twin import alignment, comparison, rundata, runs
 from twin import view as viewer
 from twin.cli import atomic_dir
 from twin.errors import InputError
@@ -52,6 +59,9 @@ def parse_args(argv):
     p.add_argument("--rate-hz", type=float, default=alignment.DEFAULT_RATE_HZ, help="alignment grid rate (default 1000)")
     p.add_argument("--window-s", type=float, default=alignment.DEFAULT_WINDOW_S, help="drift window length (default 4 s)")
     p.add_argument("--max-lag-s", type=float, default=alignment.DEFAULT_MAX_LAG_S, help="largest offset searched (default 0.25 s)")
+    p.add_argument("--align", choices=comparison.ALIGN_MODES, default="auto",
+                   help="auto (default): shared cycle clock when both runs are on it, else signal cross-correlation; "
+                        "signal or cycle forces one")
     viewer.add_viewer_args(p)
     return p.parse_args(argv)
 
@@ -63,8 +73,11 @@ def label_of(run: rundata.RunData, role: str) -> str:
 
 def compare(run_a: str | Path, run_b: str | Path, tolerances: str | Path | None = None,
             rate_hz: float = alignment.DEFAULT_RATE_HZ, window_s: float = alignment.DEFAULT_WINDOW_S,
-            max_lag_s: float = alignment.DEFAULT_MAX_LAG_S) -> tuple[rundata.RunData, rundata.RunData, alignment.Alignment, dict]:
+            max_lag_s: float = alignment.DEFAULT_MAX_LAG_S,
+            align: str = "auto") -> tuple[rundata.RunData, rundata.RunData, alignment.Alignment, dict]:
     """Read, check, align and compare two run folders (no files written).
+
+    align: 'auto' (by the time bases, twin/comparison.py's alignment_method), 'signal' or 'cycle'.
 
     Returns
     -------
@@ -83,8 +96,15 @@ def compare(run_a: str | Path, run_b: str | Path, tolerances: str | Path | None 
     src = comparison.tracking_source(a, b)
     ta, ya = comparison.alignment_signal(a, src)
     tb, yb = comparison.alignment_signal(b, src)
-    al = alignment.align(ta, ya, tb, yb, rate_hz=rate_hz, window_s=window_s, max_lag_s=max_lag_s)
+    method = comparison.alignment_method(a, b, align)
+    # The cross-correlation always: the clock fit (signal), or the physics diagnostic (cycle).
+    fit = alignment.align(ta, ya, tb, yb, rate_hz=rate_hz, window_s=window_s, max_lag_s=max_lag_s)
+    al = fit if method == alignment.METHOD_SIGNAL else alignment.shared_clock(ta, tb)
     result = comparison.compare_runs(a, b, al, tol)
+    result["time_base"] = {"a": runs.time_base(a.meta), "b": runs.time_base(b.meta)}
+    result["physics"] = comparison.physics_diagnostic(fit, method, tol)
+    result["slip"] = {"a": comparison.schedule_slip(a), "b": comparison.schedule_slip(b)}
+    result["clock_facts"] = {"a": comparison.capture_clock(a), "b": comparison.capture_clock(b)}
     if result["angle_residual_rad"]["samples"] == 0:
         raise InputError(f"{a.path} and {b.path} do not overlap once aligned")
     result["runs"] = {"a": {"path": str(a.path), "label": label_of(a, "A"), "source": a.source, "synthetic": a.meta.get("synthetic")},
@@ -167,10 +187,16 @@ def report_md(result: dict, figures: list[str]) -> str:
     v = result["verdict"]
     lines += [f"## Verdict: {'PASS' if v['passed'] else 'FAIL'}", "", "| check | value | limit | |", "|---|---|---|---|"]
     lines += [f"| {n} | {_f(c['value'])} | {_f(c['limit'])} | {'pass' if c['passed'] else '**fail**'} |" for n, c in v["checks"].items()]
+    tbase = result.get("time_base") or {}
     lines += ["", "## Alignment (A onto B's clock)", "",
+              f"- method: {al.get('method', alignment.METHOD_SIGNAL)} (time bases: A {tbase.get('a', '?')}, B {tbase.get('b', '?')})",
               f"- time offset: {al['offset_s'] * 1e3:.4f} ms (A lags B; whole-record cross-correlation {al['whole_record_offset_s'] * 1e3:.4f} ms)",
               f"- clock drift: {al['drift_ppm']:.3f} ppm (A's clock fast), from {len(al['windows'])} windows",
-              f"- overlap: {al['overlap_s']:.3f} s"] + ([f"- note: {al['note']}"] if al["note"] else []) + [""]
+              f"- overlap: {al['overlap_s']:.3f} s"] + ([f"- note: {al['note']}"] if al["note"] else [])
+    if al.get("method", alignment.METHOD_SIGNAL) == alignment.METHOD_SIGNAL:
+        lines.append("- the signal cross-correlation is unbiased only against a twin of the same physics: "
+                     "calibrate first (tools/calibrate.py), then compare again with the calibrated twin")
+    lines += [""] + _physics_lines(result)
     lines += ["## Tracking (Table III form)", "", f"error = {result['tracking_error_source']}", "",
               "| run | MAE [rad] | MAXE [rad] | RMSE [rad] |", "|---|---|---|---|"]
     for key, r in (("a", ra), ("b", rb)):
@@ -191,6 +217,36 @@ def report_md(result: dict, figures: list[str]) -> str:
     if figures:
         lines += ["## Figures", ""] + [f"![{n}]({n})" for n in figures] + [""]
     return "\n".join(lines)
+
+
+def _physics_lines(result: dict) -> list[str]:
+    """The physics diagnostic, the schedule slips and a capture's clock facts, for report.md."""
+    ph = result.get("physics")
+    if ph is None:
+        return []
+    lines = ["## Physics diagnostic (cross-correlation of the rotor angles)", "",
+             f"- {ph['summary']} (whole record {ph['whole_record_lag_s'] * 1e3:.3f} ms, {ph['windows']} windows)",
+             f"- {ph['note']}"]
+    for key in ("a", "b"):
+        s = result["slip"][key]
+        lab = result["runs"][key]["label"]
+        if s is None:
+            lines.append(f"- schedule slip of {lab}: n/a (no step changes)")
+            continue
+        extra = f"; meta.json: {s['meta_slip_cycles']} cycles" if s["meta_slip_cycles"] is not None else ""
+        lines.append(f"- schedule slip of {lab}: {s['slip_s'] * 1e3:.1f} ms (step {s['last_step']} began at "
+                     f"{s['last_step_start_s']:.3f} s, nominal {s['nominal_start_s']:.3f} s{extra})")
+    for key in ("a", "b"):
+        c = result["clock_facts"][key]
+        if c is None:
+            continue
+        lab = result["runs"][key]["label"]
+        drift = "n/a" if c["device_vs_host_drift_ppm"] is None else f"{c['device_vs_host_drift_ppm']:+.1f} ppm"
+        jumps = ", ".join(f"{_f(j['jump_s'] * 1e3 if j['jump_s'] is not None else None, '+.3f')} ms at {_f(j['time_s'], '.3f')} s"
+                          for j in c["tick_jumps_listed"])
+        lines.append(f"- capture clock of {lab}: device clock vs host {drift}; tick-counter jumps repaired: "
+                     f"{c['tick_jumps']}" + (f" ({jumps})" if jumps else ""))
+    return lines + [""]
 
 
 def _json_ready(x):
@@ -220,10 +276,23 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("rate_hz", "window_s", "max_lag_s"):
         if not (math.isfinite(getattr(args, name)) and getattr(args, name) > 0):
             raise InputError(f"--{name.replace('_', '-')} must be a positive number")
-    a, b, al, result = compare(args.run_a, args.run_b, args.tolerances, args.rate_hz, args.window_s, args.max_lag_s)
+    a, b, al, result = compare(args.run_a, args.run_b, args.tolerances, args.rate_hz, args.window_s, args.max_lag_s, args.align)
     out = Path(args.out) if args.out else Path("runs") / f"compare_{Path(args.run_a).name}_vs_{Path(args.run_b).name}"
     write_outputs(out, a, b, al, result)
-    print(f"offset {al.offset_s * 1e3:.4f} ms, drift {al.drift_ppm:.3f} ppm (A onto B)")
+    print(f"alignment: {al.method}; offset {al.offset_s * 1e3:.4f} ms, drift {al.drift_ppm:.3f} ppm (A onto B)")
+    if al.method == alignment.METHOD_SIGNAL:
+        print("  (unbiased only against a twin of the same physics: calibrate first)")
+    print(f"physics: {result['physics']['summary']}")
+    print(f"  {result['physics']['note']}")
+    for key in ("a", "b"):
+        s, c = result["slip"][key], result["clock_facts"][key]
+        if s is not None:
+            print(f"{result['runs'][key]['label']}: schedule slip {s['slip_s'] * 1e3:.1f} ms")
+        if c is not None:
+            drift = "n/a" if c["device_vs_host_drift_ppm"] is None else f"{c['device_vs_host_drift_ppm']:+.1f} ppm"
+            sizes = ", ".join(f"{j['jump_s'] * 1e3:+.3f} ms" for j in c["tick_jumps_listed"] if j["jump_s"] is not None)
+            print(f"{result['runs'][key]['label']}: device clock vs host {drift}; tick jumps repaired {c['tick_jumps']}"
+                  + (f" ({sizes})" if sizes else ""))
     for key in ("a", "b"):
         m = result["tracking"][key]
         if m:

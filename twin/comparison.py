@@ -1,7 +1,15 @@
 """Hardware-vs-twin comparison numerics: tracking, residuals, spectra, Allan, verdict (no I/O, no plots).
 
 Run A is the one being judged (usually hardware), run B the reference (usually
-the twin). After :func:`twin.alignment.align` has put A on B's clock:
+the twin). The alignment is chosen by the runs' time bases (twin/runs.py,
+:func:`alignment_method`): two runs on the controller's cycle clock (a twin
+run, a capture) share it, offset 0 and drift 0; any other pair gets the
+cross-correlation fit of :func:`twin.alignment.align`, unbiased only against a
+twin of the same physics. Either way the cross-correlation is reported as a
+physics diagnostic (:func:`physics_diagnostic`): on a shared clock it is how
+much A lags B and how fast A's schedule falls behind; beside it each run's
+schedule slip (:func:`schedule_slip`) and a capture's clock facts
+(:func:`capture_clock`). Once A is on B's clock:
 
 - tracking metrics of each run in Table III form (MAE, MAXE, RMSE). The error
   is the true angle minus the reference where both runs have the true angle
@@ -22,13 +30,14 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from twin import allan, metrics, rundata
-from twin.alignment import Alignment
+from twin import allan, metrics, rundata, runs
+from twin.alignment import METHOD_CYCLE, METHOD_SIGNAL, Alignment
 from twin.errors import InputError
 from twin.params import REPO_DIR, read_toml
 
 IMU_AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 DEFAULT_TOLERANCES = REPO_DIR / "assets" / "params" / "compare.toml"
+ALIGN_MODES = ("auto", "signal", "cycle")  # twin.compare --align
 WELCH_SEGMENT_S = 1.0  # 1 Hz resolution: resolves the wave band (0.1-2 Hz) coarsely, keeps the estimate smooth
 
 
@@ -84,6 +93,105 @@ def check_comparable(a: rundata.RunData, b: rundata.RunData) -> None:
     pa, pb = a.meta.get("profile"), b.meta.get("profile")
     if pa is not None and pb is not None and str(pa) != str(pb):
         raise InputError(f"runs of different profiles: {a.path} is {pa!r}, {b.path} is {pb!r}")
+
+
+def alignment_method(a: rundata.RunData, b: rundata.RunData, mode: str = "auto") -> str:
+    """METHOD_CYCLE when both runs are on a cycle clock (or mode 'cycle'), else METHOD_SIGNAL (or mode 'signal').
+
+    Raises
+    ------
+    InputError
+        A mode not in ALIGN_MODES.
+    """
+    if mode not in ALIGN_MODES:
+        raise InputError(f"--align must be one of {', '.join(ALIGN_MODES)}, got {mode!r}")
+    if mode == "signal":
+        return METHOD_SIGNAL
+    if mode == "cycle":
+        return METHOD_CYCLE
+    shared = all(runs.time_base(r.meta) in runs.CYCLE_TIME_BASES for r in (a, b))
+    return METHOD_CYCLE if shared else METHOD_SIGNAL
+
+
+def physics_diagnostic(fit: Alignment, method: str, tol: Tolerances) -> dict:
+    """The cross-correlation read as physics: how much A lags B, how fast A's schedule falls behind.
+
+    Parameters
+    ----------
+    fit : Alignment
+        :func:`twin.alignment.align` of A on B (always computed).
+    method : str
+        The alignment used. On METHOD_CYCLE the clocks are one and the fit is
+        pure physics; on METHOD_SIGNAL it is the clock fit itself, clock and
+        physics together (they cannot be told apart from the signals).
+    tol : Tolerances
+        max_abs_drift_ppm marks an apparent drift no crystal clock shows.
+
+    Returns
+    -------
+    dict
+        lag_s, whole_record_lag_s, apparent_drift_ppm, windows, includes_clock,
+        physics_differ (|apparent drift| above max_abs_drift_ppm), summary, note.
+    """
+    differ = bool(abs(fit.drift_ppm) > tol.max_abs_drift_ppm)
+    summary = f"A lags B by {fit.offset_s * 1e3:.3f} ms at t = 0; its schedule falls behind B's by {fit.drift_ppm:.1f} ppm"
+    if method == METHOD_CYCLE:
+        note = "both runs on the cycle clock: this is physics (lag, schedule slip), not a clock error"
+    elif differ:
+        note = (f"the apparent drift, {fit.drift_ppm:.1f} ppm, is beyond what a crystal clock does "
+                f"(max_abs_drift_ppm {tol.max_abs_drift_ppm:g}, compare.toml): the physics differ (A's schedule slips "
+                "against B's) and the clock fit is biased; calibrate the twin (tools/calibrate.py) and compare again")
+    else:
+        note = "on a foreign clock this is the clock fit itself: clock and physics together"
+    return {"lag_s": fit.offset_s, "whole_record_lag_s": fit.whole_offset_s, "apparent_drift_ppm": fit.drift_ppm,
+            "windows": len(fit.window_centres_s), "includes_clock": method != METHOD_CYCLE,
+            "physics_differ": differ, "summary": summary, "note": note + (f"; {fit.note}" if fit.note else "")}
+
+
+def schedule_slip(run: rundata.RunData) -> dict | None:
+    """How far a run's step sequence fell behind its table, from step_index against time.
+
+    slip = (time the last step began - time the first step entered in the
+    trace began) - (their index difference) x the table step. Measured from
+    the first step change, not from the trace's start, so that a clock's
+    offset does not enter (a foreign clock's drift still does); a wait of the
+    very first step is therefore not counted. Resolution: one trace period.
+    For twin runs meta.json's "slip" (the controller's own count, all steps)
+    is given beside it.
+
+    Returns
+    -------
+    dict or None
+        last_step, last_step_start_s, nominal_start_s, slip_s, meta_slip_cycles;
+        None without step changes (open loop, static).
+    """
+    t, k = run.trace["time_s"], run.trace["step_index"]
+    ok = np.isfinite(k) & np.isfinite(t)
+    t, k = t[ok], k[ok]
+    change = np.flatnonzero(np.diff(k) != 0) + 1
+    if len(change) == 0:
+        return None
+    period = run.step_period_s or 0.01  # controller.toml step_period_s: the 10 ms table step
+    t1, k1 = float(t[change[0]]), float(k[change[0]])
+    t_last, k_last = float(t[change[-1]]), float(k[change[-1]])
+    nominal = t1 + (k_last - k1) * period
+    slip_meta = run.meta.get("slip")
+    meta_slip = slip_meta.get("cycles") if isinstance(slip_meta, dict) else None
+    return {"last_step": int(k_last), "last_step_start_s": t_last, "nominal_start_s": nominal,
+            "slip_s": round(t_last - nominal, 9) + 0.0, "meta_slip_cycles": meta_slip}  # + 0.0: no "-0.0"
+
+
+def capture_clock(run: rundata.RunData) -> dict | None:
+    """A capture's clock facts (meta.json, twin.capture): device vs host drift, tick jumps repaired; None otherwise."""
+    cap = run.meta.get("capture")
+    if not isinstance(cap, dict):
+        return None
+    clock = cap.get("clock") or {}
+    jumps = [f for f in run.meta.get("faults") or [] if f.get("kind") == "time_jump"]
+    return {"time_base": runs.time_base(run.meta), "device_vs_host_drift_ppm": clock.get("drift_ppm"),
+            "time_scale": clock.get("time_scale"), "tick_jumps": int(cap.get("time_jumps") or 0),
+            "tick_jumps_listed": [{"jump_s": f.get("jump_s"), "time_s": f.get("time_s"), "host_time_s": f.get("host_time_s")}
+                                  for f in jumps]}
 
 
 def alignment_signal(run: rundata.RunData, source: str) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,10 @@
     RUN/mav0/imu0/data.csv, raw.csv, sensor.yaml   the MAX21100's samples, EuRoC layout
 
 Written into a temporary sibling and renamed when complete (twin.cli.atomic_dir).
+
+meta.json names the run's time base (twin/runs.py): a capture's is the device's
+cycle counter (``capture.clock.time_base: "device_cycles"``, twin.capture), an
+imported log's a foreign clock (``time_base: "foreign"``, twin.import_log).
 """
 
 from __future__ import annotations

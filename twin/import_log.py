@@ -294,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
         "source": "hardware",
         "axis": a.axis,
         "profile": a.profile,
+        # A third-party logger's clock, not the controller's cycles: twin.compare fits it (twin/runs.py).
+        "time_base": runs.TIME_BASE_FOREIGN,
         "imported_from": {"file": str(a.log), "format": "mat" if isinstance(log, MatLog) else "csv",
                           "mapping": mapping, "scale": scale, "zero_time": a.zero_time, "rows": n},
         "trace_rate_hz": round(1.0 / float(np.median(steps)), 6),

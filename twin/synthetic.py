@@ -9,12 +9,14 @@ into a folder shaped like an imported hardware run:
 - trace.csv loses what hardware lacks (angle_rad, rate_rad_s are left empty)
   and the ground truth folder is removed; raw.csv too (it would no longer
   match the resampled data.csv);
-- the measured signals (encoder_rad, command, the IMU's gyro and accel) are
-  put on a device clock that lags by ``offset_s`` and runs fast by
-  ``drift_ppm``: the row at device time t holds what the twin measured at
-  ``t / (1 + drift) - offset`` (the model of :mod:`twin.alignment`). The
-  reference, target and step columns stay on the device's own clock, as a
-  logger that timestamps its measurements late would leave them.
+- the whole log is put on one foreign clock, a logger's that lags by
+  ``offset_s`` and runs fast by ``drift_ppm``: the row at logger time t holds
+  what the twin had at ``t / (1 + drift) - offset`` (the model of
+  :mod:`twin.alignment`), every column alike (one clock per log): the
+  measured ones (encoder_rad, command, the IMU's gyro and accel) and the
+  reference by linear interpolation, step_index and target_rad (a staircase)
+  by the previous value; meta.json says ``"time_base": "foreign"``
+  (twin/runs.py), so twin.compare fits the clock.
 
 The move is linear interpolation, which averages neighbouring samples: with
 a non-zero offset or drift the IMU's white noise at the shortest taus comes
@@ -31,11 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import csvio
+from twin import csvio, runs
 from twin.cli import atomic_dir
 from twin.rundata import GROUNDTRUTH_DATA, IMU_DATA, IMU_RAW, TRACE_COLUMNS, _read_named, _read_positional
 
 MEASURED = ("encoder_rad", "command")  # what the device measures or computes from measurements
+LINEAR = MEASURED + ("reference_rad",)  # continuous signals: linear interpolation
+HELD = ("step_index", "target_rad")  # staircases, held from one step to the next: the previous value
 
 
 def hardware_like(twin_run: str | Path, out_dir: str | Path, offset_s: float = 0.0, drift_ppm: float = 0.0,
@@ -69,14 +73,21 @@ def hardware_like(twin_run: str | Path, out_dir: str | Path, offset_s: float = 0
         # Before the record starts the rig was at rest: hold the first value.
         return np.interp(t_device_s / scale - offset_s, t_s, values)
 
+    def held_on_device_clock(t_s: np.ndarray, values: np.ndarray, t_device_s: np.ndarray) -> np.ndarray:
+        # The value of the last sample at or before the twin time (the first one before the record).
+        i = np.searchsorted(t_s, t_device_s / scale - offset_s, side="right") - 1
+        return values[np.clip(i, 0, len(values) - 1)]
+
     t = trace["time_s"]
     new = dict(trace)
-    for name in MEASURED:
+    for name in LINEAR:
         new[name] = on_device_clock(t, trace[name], t)
+    for name in HELD:
+        new[name] = held_on_device_clock(t, trace[name], t)
     # Hardware has no true rotor state.
     new["angle_rad"] = np.full_like(t, np.nan)
     new["rate_rad_s"] = np.full_like(t, np.nan)
-    meta = {**meta, "source": "hardware", "tracking": None,
+    meta = {**meta, "source": "hardware", "tracking": None, "time_base": runs.TIME_BASE_FOREIGN,
             "synthetic": {"note": "SYNTHETIC fixture made from a twin run by twin.synthetic; not a real log",
                           "from_run": str(src), "offset_s": offset_s, "drift_ppm": drift_ppm,
                           "perturbations": perturbations or {}}}

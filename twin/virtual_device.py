@@ -320,22 +320,30 @@ class PtyPort:
         except OSError:  # EIO: no reader has opened the serial end yet
             return b""
 
-    def send(self, data: bytes) -> None:
-        self.queue.append(data)
+    def send(self, data: bytes, due_s: float = 0.0) -> None:
+        """Queue data, to be written once time.monotonic() reaches due_s (0: at once; the queue stays in order)."""
+        self.queue.append((data, due_s))
         self.queued_bytes += len(data)
 
+    def next_due_s(self) -> float | None:
+        """When the head of the queue may go (None: nothing queued)."""
+        return self.queue[0][1] if self.queue else None
+
     def flush(self) -> None:
-        """Write as much of the queue as the pty takes now."""
+        """Write as much of the queue as is due and the pty takes now."""
+        now = time.monotonic()
         while self.queue:
-            head = self.queue[0]
+            head, due_s = self.queue[0]
+            if due_s > now:
+                return
             try:
                 n = os.write(self.master, head)
             except (BlockingIOError, InterruptedError):
                 return
             self.queued_bytes -= n
-            self.last_send = time.monotonic()
+            self.last_send = now = time.monotonic()
             if n < len(head):
-                self.queue[0] = head[n:]
+                self.queue[0] = (head[n:], due_s)
                 return
             self.queue.popleft()
 
@@ -427,6 +435,10 @@ class VirtualDevice:
     def due_cycle(self) -> int:
         return self._cycle0 + int((time.monotonic() - self._wall0) * self._rate)
 
+    def cycle_due_s(self, cycle: int) -> float:
+        """The time.monotonic() at which the device's clock reaches cycle."""
+        return self._wall0 + (cycle - self._cycle0) / self._rate
+
     def run_time_s(self) -> float:
         """Device seconds since the last START."""
         return (self.loop.cycle - self.start_cycle) / P.CONTROL_RATE_HZ
@@ -452,7 +464,8 @@ class VirtualDevice:
             if fault == "corrupt":
                 frame = self._corrupt(frame)
                 self.counts["corrupt"] += 1
-            self.port.send(frame)
+            # A telemetry frame leaves when its cycle is due, as on the rig, however long the chunk took to compute.
+            self.port.send(frame, 0.0 if cycle is None else self.cycle_due_s(cycle))
         self.record.add(index, seq, msg, fault, cycle)
 
     def _frame_fault(self, index: int) -> str:
@@ -617,12 +630,13 @@ class VirtualDevice:
     def run(self, exit_after_s: float | None = None) -> None:
         """Serve until stopped (SIGINT/SIGTERM, a disconnect fault, or exit_after_s of wall time)."""
         wall_end = time.monotonic() + exit_after_s if exit_after_s else None
-        poller = select.poll()
         while self.alive:
             self.read_commands()
             for _ in range(MAX_CHUNKS_PER_ROUND):
                 due = self.due_cycle()
-                if self.loop.cycle + CHUNK_CYCLES > due:
+                # A chunk is computed once its first cycle is due; its frames then leave one by one at their
+                # cycles' times (PtyPort.send), so their timing does not carry the chunk's compute time.
+                if self.loop.cycle > due:
                     break
                 if self.idle():
                     self.coast_to_due()
@@ -638,12 +652,15 @@ class VirtualDevice:
             self.record.flush()
             if wall_end is not None and time.monotonic() >= wall_end:
                 break
-            ahead = IDLE_CHUNK_CYCLES if self.idle() else CHUNK_CYCLES
-            next_due = self._wall0 + (self.loop.cycle + ahead - self._cycle0) / self._rate
-            wait_s = next_due - time.monotonic()
-            poller.register(self.port.master, select.POLLIN | (select.POLLOUT if self.port.queue else 0))
+            next_due = self.cycle_due_s(self.loop.cycle + (IDLE_CHUNK_CYCLES if self.idle() else 0))
+            frame_due = self.port.next_due_s()
+            if frame_due is not None:
+                next_due = min(next_due, frame_due)
+            wait_s = max(0.0, min(next_due - time.monotonic(), 0.05))
+            # select, not poll: its timeout has microseconds (poll's whole milliseconds would delay each frame up to 1 ms).
+            writable = [self.port.master] if frame_due is not None and frame_due <= time.monotonic() else []
             try:
-                poller.poll(max(0.0, min(wait_s, 0.05)) * 1000.0)
+                select.select([self.port.master], writable, [], wait_s)
             except InterruptedError:
                 pass
 
