@@ -23,11 +23,14 @@ the capture's wall-clock span, from the earliest arrivals
 (twin.capture.estimate_drift_ppm). The virtual device sends each telemetry
 frame when its cycle is due (twin/virtual_device.py PtyPort.send), as the
 rig does, not when the 10 ms chunk holding it has been computed; so the
-arrival floor does not carry the chunk's compute time. Measured at --speed 4
-(a 20 s profile in 5 s of wall time): 48.2 to 52.4 ppm for the true 50 over
-8 captures (at --speed 1: 48.9 to 51.7; before frames were sent on time:
--12.5 to +28 ppm off). So the device runs at 4x and the drift is held to
-issue 8's 10 ppm.
+arrival floor does not carry the chunk's compute time. Measured: at --speed 1
+(20 s of wall time) 48.9 to 51.7 ppm for the true 50 over 3 captures, 49.3 to
+50.5 in this test's runs; at --speed 4 (5 s) 45.2 to 55.7 over 14 captures,
+one of which fell outside 10 ppm (the error scales as the jitter over the
+wall-clock span); before frames were sent on time: -12.5 to +28 ppm off. So
+the regular capture runs in real time and the drift is held to issue 8's
+10 ppm; the sweep and the static run, from which no clock figure is read,
+run at 8x.
 """
 
 from __future__ import annotations
@@ -58,9 +61,10 @@ GYRO_NOISE_FACTOR = 2.0  # a noisier gyro
 TIME_OFFSET_S = 0.007  # the tick counter jumps by 7 ms ...
 TIME_OFFSET_AT_S = 5.0  # ... 5 device seconds after START (inside the run, away from its ends)
 DRIFT_PPM = 50.0  # the device's clock runs fast against the host's
-SPEED = 4.0  # 4x real time: see the module docstring
+SPEED = 1.0  # real time: see the module docstring
 PROFILE_S = 20.0  # the regular profile's default length (twin.run)
 SWEEP_S = 10.0  # the identification sweep's length in tests/test_calibrate.py
+STATIC_S = 10.0  # the static run's length in tests/test_calibrate.py
 SWEEP_SPEED = 8.0  # seen: a 10 s sweep captured in ~1.3 s wall
 
 
@@ -125,10 +129,12 @@ def rig(tmp_path_factory):
     # The rig's motor identification (closed-loop sweep, tools/calibrate.py --sweep): no clock figure is
     # read from it, so it runs fast.
     sweep = _captured(root, "hw_sweep_virtual_synthetic", "sweep", SWEEP_S, SWEEP_SPEED, flags, perturbations)
+    # The IMU's noise (tools/calibrate.py --static): a static run, also fast.
+    static = _captured(root, "hw_static_virtual_synthetic", "static", STATIC_S, SWEEP_SPEED, flags, perturbations)
     twin = root / "twin_nominal"  # same profile, axis, seed; the shipped parameter files
     assert twin_run.main(["--profile", "regular", "--duration", str(PROFILE_S), "--axis", "pitch", "--seed", "0",
                           "--out", str(twin), "--quiet"]) == 0
-    return {"root": root, "hw": hw, "sweep": sweep, "twin": twin, "perturbations": perturbations}
+    return {"root": root, "hw": hw, "sweep": sweep, "static": static, "twin": twin, "perturbations": perturbations}
 
 
 @pytest.fixture(scope="module")
@@ -143,9 +149,11 @@ def calibration(rig):
     """
     tool = _calibrate_tool()
     out = rig["root"] / "calib"
-    assert run_main(tool.main, ["--sweep", str(rig["sweep"]), "--profile-run", str(rig["hw"]), "--out", str(out), "--no-check"]) == 0
+    assert run_main(tool.main, ["--sweep", str(rig["sweep"]), "--profile-run", str(rig["hw"]), "--static", str(rig["static"]),
+                                "--out", str(out), "--no-check"]) == 0
     friction_out = motor_out = out
     return {"friction": plant.load_motor(friction_out / "motor.toml"), "motor": plant.load_motor(motor_out / "motor.toml"),
+            "imu": imu.load_imu(out / "imu.toml"),
             "summary": json.loads((friction_out / "calibration.json").read_text()),
             "motor_summary": json.loads((motor_out / "calibration.json").read_text())}
 
@@ -200,3 +208,10 @@ def test_calibration_recovers_the_motor_constant(calibration):
     k, truth = calibration["motor"].torque_constant_n_m_a, plant.load_motor().torque_constant_n_m_a * K_FACTOR
     print(f"\nmotor constant fitted {k:.5f} N m/A (true {truth:.5f})")
     assert k == pytest.approx(truth, rel=0.10)  # issue 8: within 10 %
+
+
+def test_calibration_recovers_the_gyro_noise(calibration):
+    truth = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    fitted = calibration["imu"].gyro_noise_density_rad_s_rthz
+    print("\ngyro noise density fitted " + ", ".join(f"{v:.4g}" for v in fitted) + f" rad/s/rtHz (true {truth:.4g})")
+    assert all(v == pytest.approx(truth, rel=0.10) for v in fitted)  # issue 8: within 10 %

@@ -21,6 +21,7 @@ import argparse
 import contextlib
 import dataclasses
 import io
+import resource
 import shutil
 import sys
 import tempfile
@@ -36,17 +37,23 @@ from twin import dataset, plant  # noqa: E402
 BATCH_STEPS = 20000  # 2 s of 10 kHz stepping per simulation: long enough to be steady
 
 
-def batch_us_per_step(models: list, nthread: int, steps: int = BATCH_STEPS) -> float:
-    """mujoco.batch with a trivial controller (ctrl = 0 over arrays): us per simulation-step."""
+def batch_us_per_step(models: list, nthread: int, steps: int = BATCH_STEPS) -> tuple[float, float]:
+    """mujoco.batch with a trivial controller (ctrl = 0 over arrays): (wall, CPU) us per simulation-step."""
     batch = mujoco.batch.Batch(models[0], nsim=len(models), nthread=nthread)
     if len(models) > 1:
         batch.set_models(models)
     ctrl = batch.bind("ctrl")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()  # process_time: every thread's CPU
     for _ in range(steps):
         ctrl[:] = 0.0
         batch.step()
-    return (time.perf_counter() - t0) / (steps * len(models)) * 1e6
+    n = steps * len(models)
+    return (time.perf_counter() - t0) / n * 1e6, (time.process_time() - c0) / n * 1e6
+
+
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def dataset_models(cfg: dict, n: int) -> list:
@@ -60,33 +67,40 @@ def dataset_models(cfg: dict, n: int) -> list:
     return models
 
 
-def measure(runs: int, workers: int, nsim: int, config: str | None) -> dict[str, float]:
+def measure(runs: int, workers: int, nsim: int, config: str | None, out_root: str | None = None) -> dict[str, float]:
     """The figures of (c), in one process: batch baselines, then the dataset build."""
     cfg = dataset.load_config(config)
-    fig = {
-        "batch_nominal_us": batch_us_per_step([plant.build_model("pitch")] * nsim, workers),
-        "batch_same_models_us": batch_us_per_step(dataset_models(cfg, nsim), workers),
-    }
-    out = Path(tempfile.mkdtemp()) / "ds"
+    fig = {}
+    fig["batch_nominal_us"], fig["batch_nominal_cpu_us"] = batch_us_per_step([plant.build_model("pitch")] * nsim, workers)
+    fig["batch_same_models_us"], fig["batch_same_models_cpu_us"] = batch_us_per_step(dataset_models(cfg, nsim), workers)
+    out = Path(tempfile.mkdtemp(dir=out_root)) / "ds"
     argv = ["--runs", str(runs), "--out", str(out), "--workers", str(workers)] + (["--config", config] if config else [])
-    t0 = time.perf_counter()
+    t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        dataset.main(argv)
+        dataset.main(argv)  # its worker processes have ended (and been reaped) when it returns
     fig["dataset_wall_s"] = time.perf_counter() - t0
+    fig["dataset_cpu_s"] = time.process_time() - c0 + _children_cpu_s() - k0
     shutil.rmtree(out.parent, ignore_errors=True)
     fig["simulated_s"] = sum(dataset.draw_run(cfg, i)["duration_s"] for i in range(runs))
-    fig["dataset_us"] = fig["dataset_wall_s"] / (fig["simulated_s"] * 10000) * 1e6
+    steps = fig["simulated_s"] * 10000
+    fig["dataset_us"] = fig["dataset_wall_s"] / steps * 1e6
+    fig["dataset_cpu_us"] = fig["dataset_cpu_s"] / steps * 1e6
     return fig
 
 
 def report(fig: dict[str, float], runs: int, workers: int, nsim: int) -> None:
-    print(f"{'mujoco.batch, nominal model, trivial controller':58s} {fig['batch_nominal_us']:6.2f} us per simulation-step"
+    """Wall time per simulation-step (what a user waits) and CPU time (what it costs, less sensitive to a noisy machine)."""
+    print(f"{'us per simulation-step':58s}   wall     CPU")
+    print(f"{'mujoco.batch, nominal model, trivial controller':58s} {fig['batch_nominal_us']:6.2f}  {fig['batch_nominal_cpu_us']:6.2f}"
           f"  (nsim={nsim}, {workers} threads)")
-    print(f"{'mujoco.batch, the dataset runs models, trivial controller':58s} {fig['batch_same_models_us']:6.2f} us per simulation-step")
-    print(f"{'twin.dataset, %d runs, %d workers' % (runs, workers):58s} {fig['dataset_us']:6.2f} us per simulation-step"
+    print(f"{'mujoco.batch, the dataset runs models, trivial controller':58s} {fig['batch_same_models_us']:6.2f}  "
+          f"{fig['batch_same_models_cpu_us']:6.2f}")
+    print(f"{'twin.dataset, %d runs, %d workers' % (runs, workers):58s} {fig['dataset_us']:6.2f}  {fig['dataset_cpu_us']:6.2f}"
           f"  ({fig['dataset_wall_s']:.1f} s wall, {fig['simulated_s'] / fig['dataset_wall_s']:.1f} simulated s per wall s)")
-    print(f"ratio (c): dataset / batch of the same models = {fig['dataset_us'] / fig['batch_same_models_us']:.2f}"
-          f"   dataset / batch of the nominal model = {fig['dataset_us'] / fig['batch_nominal_us']:.2f}")
+    for kind, key in (("wall", ""), ("CPU", "_cpu")):
+        print(f"ratio (c), {kind}: dataset / batch of the same models = "
+              f"{fig[f'dataset{key}_us'] / fig[f'batch_same_models{key}_us']:.2f}"
+              f"   dataset / batch of the nominal model = {fig[f'dataset{key}_us'] / fig[f'batch_nominal{key}_us']:.2f}")
 
 
 def main(argv=None) -> int:
@@ -95,8 +109,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--nsim", type=int, default=256)
     parser.add_argument("--config", default=None, help="dataset TOML (default assets/params/dataset.toml)")
+    parser.add_argument("--out-root", default=None, help="folder for the scratch dataset (default: the system's temp folder)")
     args = parser.parse_args(argv)
-    report(measure(args.runs, args.workers, args.nsim, args.config), args.runs, args.workers, args.nsim)
+    report(measure(args.runs, args.workers, args.nsim, args.config, args.out_root), args.runs, args.workers, args.nsim)
     return 0
 
 

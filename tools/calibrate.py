@@ -221,7 +221,7 @@ def report(summary: dict) -> str:
     """calibration.md: the fitted values and the comparison figures before and after."""
     lines = ["# Calibration", "", f"`{summary['command']}`", ""]
     if summary["synthetic"]:
-        lines += ["**SYNTHETIC**: fitted to synthetic fixtures made from twin runs, not to real hardware.", ""]
+        lines += ["**SYNTHETIC**: fitted to SYNTHETIC runs (made from twin runs, or captured from the virtual device), not to real hardware.", ""]
     if "motor" in summary:
         m = summary["motor"]
         lines += [f"- motor (chirp): G(s) b0 {m['b0']:.6g}, a1 {m['a1']:.6g}, a0 {m['a0']:.6g} -> L {m['inductance_h']:.6g} H, "
