@@ -195,3 +195,26 @@ def test_tool_bad_input_is_one_line(tmp_path):
     assert "too few rows" in one_line_error(run_tool(short))
     assert "either" in one_line_error(run_tool())
     assert not list(tmp_path.glob("**/identify.*"))  # nothing half-written
+
+
+def test_closed_loop_sweep_profile_is_the_chirps_band_at_constant_velocity_amplitude():
+    """twin.run --profile sweep: starts and ends at rest, 2 rad/s peak rate at every frequency, 1-10 Hz."""
+    from twin import run as twin_run
+    from twin.chirp import SWEEP_VELOCITY_RAD_S
+
+    prof = twin_run.build_profile("sweep", "pitch", None, 0)
+    assert prof.time_s[-1] == pytest.approx(20.0) and prof.angle_rad[0] == 0.0 and prof.angle_rad[-1] == pytest.approx(0.0, abs=1e-12)
+    # Rate by finite differences of a fine resampling of the law (independent of the profile's spline).
+    from twin.chirp import sweep_angle_rad
+
+    t = np.arange(0.0, 20.0, 1e-4)
+    rate = np.gradient(sweep_angle_rad(t), t)
+    for lo, hi in ((2.0, 3.0), (9.0, 10.0), (17.0, 18.0)):  # away from the tapers
+        sel = (t >= lo) & (t < hi)
+        assert np.max(np.abs(rate[sel])) == pytest.approx(SWEEP_VELOCITY_RAD_S, rel=0.03)
+    # The frequency from zero crossings follows the chirp's linear law, 1 Hz at t = 0 to 10 Hz at 20 s.
+    a = sweep_angle_rad(t)
+    crossings = t[1:][np.sign(a[1:]) != np.sign(a[:-1])]
+    mid, f_hz = (crossings[1:] + crossings[:-1]) / 2, 1 / (2 * np.diff(crossings))
+    np.testing.assert_allclose(f_hz, 1.0 + 9.0 * mid / 20.0, rtol=0.01)
+    assert f_hz[0] < 1.2 and f_hz[-1] > 9.8

@@ -119,8 +119,8 @@ def sweep_angle_rad(t_s, duration_s: float = CHIRP_DURATION_S, f0_hz: float = CH
         raise InputError("sweep: need duration > 2 tapers, 0 < f0 < f1 and a positive velocity")
     t = np.asarray(t_s, dtype=float)
     tc = np.clip(t, 0.0, duration_s)
-    f = f0_hz + (f1_hz - f0_hz) * tc / duration_s
-    phase = 2.0 * np.pi * (f0_hz * tc + (f1_hz - f0_hz) * tc**2 / (2.0 * duration_s))
     edge = np.clip(np.minimum(tc, duration_s - tc) / taper_s, 0.0, 1.0)
     taper = 0.5 - 0.5 * np.cos(np.pi * edge)
-    return np.where((t >= 0) & (t <= duration_s), taper * velocity_rad_s / (2.0 * np.pi * f) * np.sin(phase), 0.0)
+    # The chirp's own law: its unit-amplitude command is the sine, 0 outside [0, T].
+    sine = chirp_command(t, 1.0, f0_hz, f1_hz, duration_s)
+    return taper * velocity_rad_s / (2.0 * np.pi * chirp_frequency_hz(t, f0_hz, f1_hz, duration_s)) * sine
