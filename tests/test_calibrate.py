@@ -25,6 +25,7 @@ REPO = Path(__file__).resolve().parent.parent
 K_FACTOR = 1.10  # motor constant 10 % off
 FRICTION_N_M = 0.002  # extra Coulomb friction: triples the regular run's tracking RMSE
 GYRO_NOISE_FACTOR = 2.0  # a noisier gyro
+COGGING_N_M, COGGING_PHASE_RAD = 0.003, 0.7  # cogging, in a run of its own
 
 
 def _tool():
@@ -63,6 +64,13 @@ def hw(tmp_path_factory):
         assert twin_run.main(argv + ["--out", str(root / f"twin_{name}"), "--quiet"]) == 0
         runs[name] = synthetic.hardware_like(root / f"twin_{name}", root / f"hw_{name}_synthetic", offset_s=clock[0],
                                              drift_ppm=clock[1], perturbations=pert)
+    # A rig with cogging as well (3 mN m at 0.7 rad: assumption, of the order a gimbal motor's is).
+    motor_kfc = _edited(motor_kf, root / "motor_kfc.toml", "cogging_amplitude_n_m", repr(COGGING_N_M))
+    motor_kfc = _edited(motor_kfc, motor_kfc, "cogging_phase_rad", repr(COGGING_PHASE_RAD))
+    assert twin_run.main(["--profile", "regular", "--duration", "10", "--no-imu", "--motor-params", str(motor_kfc),
+                          "--out", str(root / "twin_cogging"), "--quiet"]) == 0
+    runs["cogging"] = synthetic.hardware_like(root / "twin_cogging", root / "hw_cogging_synthetic",
+                                              perturbations={**pert, "cogging_n_m": COGGING_N_M, "cogging_phase_rad": COGGING_PHASE_RAD})
     runs["root"] = root
     return runs
 
@@ -101,6 +109,22 @@ def test_motor_constant_recovered_from_a_closed_loop_sweep(hw, tmp_path):
         assert getattr(refined.motor, k) == pytest.approx(truth, rel=0.03), k
     with pytest.raises(calibrate.InputError, match="identification run"):
         calibrate.fit_motor(hw["regular"], base, mount)
+
+
+def test_cogging_recovered_with_the_friction(hw):
+    base, mount = plant.load_motor(), plant.load_mount()
+    motor = dataclasses.replace(base, torque_constant_n_m_a=base.torque_constant_n_m_a * K_FACTOR)  # as a sweep finds it
+    # Not there: not seen (the twin's own floor).
+    assert not calibrate.fit_cogging(hw["regular"], dataclasses.replace(motor, coulomb_friction_n_m=FRICTION_N_M), mount).detected
+    # With the true friction, the command's line gives the cogging.
+    cf = calibrate.fit_cogging(hw["cogging"], dataclasses.replace(motor, coulomb_friction_n_m=FRICTION_N_M), mount)
+    assert cf.detected and cf.amplitude_n_m == pytest.approx(COGGING_N_M, rel=0.10)
+    assert cf.phase_rad == pytest.approx(COGGING_PHASE_RAD, abs=0.1)
+    # Not knowing the friction: the two fitted together.
+    ff = calibrate.fit_friction(hw["cogging"], motor, mount, cogging=True)
+    assert ff.coulomb_friction_n_m == pytest.approx(FRICTION_N_M, rel=0.10)  # issue 8: within 10 %
+    assert ff.cogging_amplitude_n_m == pytest.approx(COGGING_N_M, rel=0.10)
+    assert ff.cogging_phase_rad == pytest.approx(COGGING_PHASE_RAD, abs=0.1)
 
 
 def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsys):

@@ -10,7 +10,8 @@ Each input is a run folder (hardware, or any run) and each is optional:
                    (tools/capture.py --profile sweep): driver gain, inductance and
                    motor constant (R fixed, J from the model; twin/calibrate.py says how)
     --profile-run  a closed-loop regular/irregular run: Coulomb friction (1-D least
-                   squares over twin runs), with the motor of --chirp; --offset-s and
+                   squares over twin runs), with the motor of --chirp, and cogging (its
+                   line in the command, against the twin's); --offset-s and
                    --drift-ppm put its clock on the twin's (from twin.compare)
     --static       a static run: the gyro and accelerometer white-noise densities
                    (Allan deviation, as tools/allan.py)
@@ -56,7 +57,7 @@ def parse_args(argv):
     p.add_argument("--chirp", "--sweep", dest="chirp", default=None,
                    help="identification run folder: the open-loop chirp, or the closed-loop sweep the rig can play "
                         "(--profile sweep); motor constant, inductance, driver gain")
-    p.add_argument("--profile-run", default=None, help="closed-loop regular/irregular run folder (Coulomb friction)")
+    p.add_argument("--profile-run", default=None, help="closed-loop regular/irregular run folder (Coulomb friction, cogging)")
     p.add_argument("--static", default=None, help="static run folder with IMU data (noise densities)")
     p.add_argument("--static-poses", default=None, help="run folder of assets/profiles/static_poses.csv with IMU data "
                                                         "(biases, scale factors, misalignment)")
@@ -161,8 +162,23 @@ def main(argv=None) -> int:
                 summary["motor"][k] = getattr(motor, k)
                 notes[k] += f"; corrected for the fitted friction ({rounds} round(s))" if rounds else ""
         motor = dataclasses.replace(motor, coulomb_friction_n_m=ff.coulomb_friction_n_m)
+        print(f"looking for cogging in {args.profile_run} ...", file=sys.stderr)
+        cf = calibrate.fit_cogging(args.profile_run, motor, mount)
+        if cf.detected:
+            # Cogging makes the schedule slip too, which the friction fit took for friction, and the cogging read
+            # from the command depends on the friction: fit the two together (twin/calibrate.py fit_friction).
+            print("cogging seen: fitting friction and cogging together ...", file=sys.stderr)
+            ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm, cogging=True)
+            motor = dataclasses.replace(motor, coulomb_friction_n_m=ff.coulomb_friction_n_m,
+                                        cogging_amplitude_n_m=ff.cogging_amplitude_n_m, cogging_phase_rad=ff.cogging_phase_rad)
+            cf = dataclasses.replace(cf, amplitude_n_m=ff.cogging_amplitude_n_m, phase_rad=ff.cogging_phase_rad,
+                                     evaluations=cf.evaluations + ff.evaluations)
+            for k in ("cogging_amplitude_n_m", "cogging_phase_rad"):
+                notes[k] = (f"fitted: {cmd} (the command's line at {motor.cogging_poles} x the rate against the twin's, "
+                            "with the friction, twin/calibrate.py fit_friction(cogging=True))")
         notes["coulomb_friction_n_m"] = f"fitted: {cmd} (1-D least squares of the encoder angle over {ff.evaluations} twin runs)"
         summary["friction"] = dataclasses.asdict(ff)
+        summary["cogging"] = dataclasses.asdict(cf)
     if args.static:
         print(f"fitting the IMU noise to {args.static} ...", file=sys.stderr)
         gyro, accel = calibrate.imu_noise(args.static)
@@ -229,6 +245,10 @@ def report(summary: dict) -> str:
     if "friction" in summary:
         f = summary["friction"]
         lines += [f"- Coulomb friction: {f['coulomb_friction_n_m']:.6g} N m (encoder RMS difference {f['rms_diff_before_rad']:.4g} -> {f['rms_diff_rad']:.4g} rad)"]
+    if "cogging" in summary:
+        c = summary["cogging"]
+        lines += [f"- cogging: {c['amplitude_n_m']:.6g} N m at phase {c['phase_rad']:.4g} rad" if c["detected"] else
+                  f"- cogging: not seen (signature {c['signature']:.3g} against the twin's floor {c['floor']:.3g}): left at the base value"]
     if "imu" in summary:
         i = summary["imu"]
         lines += ["- gyro noise density [rad/s/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["gyro_noise_density_rad_s_rthz"]),

@@ -28,6 +28,12 @@ Three fits, each from the run that shows its parameter best:
    difference sees strongly; the objective is not smooth at small f (encoder
    counts), so a log-spaced grid brackets the minimum and a bounded Brent
    search refines it. Each twin run costs about 0.4 s per 10 s of profile.
+   **Cogging, from the same run** (:func:`fit_cogging`, see COGGING_*): its
+   line in the command at cogging_poles x the rate, scaled by the twin's
+   line for a known cogging; when it is seen, friction and cogging are fitted
+   together (fit_friction(cogging=True)), since both make the schedule slip.
+   On the twin: 3 mN m at 0.7 rad with 2 mN m of friction came back as
+   2.96 mN m at 0.71 rad and 1.93 mN m (10 s regular run, 44 twin runs).
 3. **IMU noise, from a static run.** The overlapping Allan deviation of each
    gyro and accelerometer axis (twin.allan.overlapping_adev) and its white-
    noise line (fit_noise) give the noise densities, as tools/allan.py does;
@@ -214,6 +220,18 @@ def simulate_encoder(axis: str, profile_name: str, duration_s: float, seed: int,
     -------
     time_s, encoder_rad : np.ndarray
     """
+    t, enc, _ = simulate_trace(axis, profile_name, duration_s, seed, motor, mount)
+    return t, enc
+
+
+def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, motor: plant.MotorParams,
+                   mount: plant.MountParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The twin's encoder angle and command on a profile, as ``python -m twin.run`` would log them at 1 kHz.
+
+    Returns
+    -------
+    time_s, encoder_rad, command : np.ndarray
+    """
     from twin.controller import SequenceController, load_controller
     from twin.encoder import Encoder, load_encoder
     from twin.run import build_profile
@@ -225,7 +243,7 @@ def simulate_encoder(axis: str, profile_name: str, duration_s: float, seed: int,
     trace = simulate.run_loop(plant.build_model(axis, motor, mount), SequenceController(controller, prof.angle_rad),
                               Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
                               initial_angle_rad=float(prof.angle_rad[0]))
-    return trace.time_s, trace.column("encoder_rad")
+    return trace.time_s, trace.column("encoder_rad"), trace.column("command")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,17 +260,28 @@ class FrictionFit:
         The same with the base friction.
     evaluations : int
         Twin runs used.
+    cogging_amplitude_n_m, cogging_phase_rad : float or None
+        The cogging that goes with the friction (fit_friction(cogging=True)); None otherwise.
     """
 
     coulomb_friction_n_m: float
     rms_diff_rad: float
     rms_diff_before_rad: float
     evaluations: int
+    cogging_amplitude_n_m: float | None = None
+    cogging_phase_rad: float | None = None
 
 
 def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountParams,
-                 offset_s: float = 0.0, drift_ppm: float = 0.0) -> FrictionFit:
+                 offset_s: float = 0.0, drift_ppm: float = 0.0, cogging: bool = False) -> FrictionFit:
     """1-D least squares of Coulomb friction on a closed-loop profile run's encoder angle.
+
+    cogging: also fit the cogging at each friction tried (one step of
+    :func:`fit_cogging`'s ratio, started from the previous friction's cogging),
+    so that the friction is found with the cogging that goes with it: the two
+    both make the schedule slip, and the cogging read from the command depends
+    on the friction (1.9 to 3.7 mN m for a true 3 over 0 to 5 mN m of friction).
+    The result's cogging fields are then set.
 
     The hardware run must be a named profile of twin.run (regular, irregular)
     with its duration and seed in meta.json. The fit compares sample by
@@ -277,11 +306,25 @@ def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountP
     duration = float(run.meta.get("duration_s") or run.trace["time_s"][-1])
     seed = int(run.meta.get("seed") or 0)
     cache: dict[float, float] = {}
+    cogging_at: dict[float, complex] = {}
+    if cogging:
+        hw_signature = cogging_signature(run.trace["time_s"], enc_hw, run.trace["command"], motor.cogging_poles)
+        warm = [complex(COGGING_REFERENCE_N_M, 0.0)]  # amplitude x exp(i phase)
+
+    def with_cogging(m: plant.MotorParams, z: complex) -> plant.MotorParams:
+        return dataclasses.replace(m, cogging_amplitude_n_m=abs(z), cogging_phase_rad=float(np.angle(z)))
 
     def rms_diff(f: float) -> float:
         f = float(max(f, 0.0))
         if f not in cache:
-            t, enc = simulate_encoder(run.axis, name, duration, seed, dataclasses.replace(motor, coulomb_friction_n_m=f), mount)
+            m = dataclasses.replace(motor, coulomb_friction_n_m=f)
+            if cogging:
+                z = warm[0]
+                sim = simulate_trace(run.axis, name, duration, seed, with_cogging(m, z), mount)
+                z *= hw_signature / cogging_signature(*sim, motor.cogging_poles)
+                warm[0] = cogging_at[f] = z
+                m = with_cogging(m, z)
+            t, enc = simulate_encoder(run.axis, name, duration, seed, m, mount)
             d = rundata.resample(t, enc, t_hw) - enc_hw
             d = d[np.isfinite(d)]
             cache[f] = float(np.sqrt(np.mean(d**2))) if d.size else math.inf
@@ -296,7 +339,103 @@ def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountP
         res = optimize.minimize_scalar(rms_diff, bounds=(lo, hi), method="bounded", options={"xatol": 0.01 * max(best, 1e-5)})
         if res.fun < values[i]:
             best = float(res.x)
-    return FrictionFit(coulomb_friction_n_m=float(best), rms_diff_rad=rms_diff(best), rms_diff_before_rad=before, evaluations=len(cache))
+    rms = rms_diff(best)
+    z = cogging_at.get(float(max(best, 0.0)))
+    return FrictionFit(coulomb_friction_n_m=float(best), rms_diff_rad=rms, rms_diff_before_rad=before,
+                       evaluations=len(cache) * (2 if cogging else 1),
+                       cogging_amplitude_n_m=None if z is None else abs(z), cogging_phase_rad=None if z is None else float(np.angle(z)))
+
+
+# Cogging. The dcmotor's cogging torque repeats cogging_poles times per turn
+# (motor.toml), so in a profile run it is a line at poles x the rate in the
+# command the controller needs: 264 x 0.04-0.3 rad/s = 2-13 Hz in the regular
+# profile, where the loop follows the disturbance closely. High-passing at 4 Hz
+# takes the waves (0.1-1 Hz) out of the command; regressing what is left on
+# sin and cos of poles x the encoder angle gives one complex number, the
+# cogging's signature. Its map to (amplitude, phase) is taken from the twin:
+# the same profile with the fitted motor and a known cogging, the ratio of the
+# two signatures scaling the known one, twice (seen on the twin: 3.0 mN m at
+# 0.70 rad read 3.07 mN m at 0.67 rad after one step from 2 mN m at 0 rad).
+COGGING_HIGHPASS_HZ = 4.0
+COGGING_REFERENCE_N_M = 0.002  # assumption: the starting reference, of the order the fits find
+COGGING_ROUNDS = 2
+# Below this many times the signature of a twin without cogging (what the
+# encoder's quantisation and the staircase leave in the regression) the
+# cogging is not seen, and left at 0.
+COGGING_DETECTION_FACTOR = 5.0
+
+
+def cogging_signature(time_s: np.ndarray, encoder_rad: np.ndarray, command: np.ndarray, poles: int) -> complex:
+    """Least-squares amplitudes of sin and cos(poles x angle) in the high-passed command, as sin + 1j cos."""
+    from scipy import signal
+
+    ok = np.isfinite(time_s) & np.isfinite(encoder_rad) & np.isfinite(command)
+    t, angle, mc = time_s[ok], np.unwrap(encoder_rad[ok]), command[ok]
+    if len(t) < 100:
+        raise InputError("cogging: fewer than 100 rows with an encoder angle and a command")
+    fs = 1.0 / float(np.median(np.diff(t)))
+    sos = signal.butter(2, COGGING_HIGHPASS_HZ, "highpass", fs=fs, output="sos")
+    x = np.column_stack([signal.sosfiltfilt(sos, np.sin(poles * angle)), signal.sosfiltfilt(sos, np.cos(poles * angle))])
+    c, *_ = np.linalg.lstsq(x, signal.sosfiltfilt(sos, mc), rcond=None)
+    return complex(c[0], c[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class CoggingFit:
+    """Cogging amplitude and phase fitted to a profile run (0 when below detection).
+
+    Attributes
+    ----------
+    amplitude_n_m, phase_rad : float
+        The fit (motor.toml's cogging_amplitude_n_m, cogging_phase_rad).
+    signature : float
+        |signature| of the hardware run.
+    floor : float
+        |signature| of the twin without cogging (the detection floor).
+    detected : bool
+        signature > COGGING_DETECTION_FACTOR x floor.
+    evaluations : int
+        Twin runs used.
+    """
+
+    amplitude_n_m: float
+    phase_rad: float
+    signature: float
+    floor: float
+    detected: bool
+    evaluations: int
+
+
+def fit_cogging(profile_run: str, motor: plant.MotorParams, mount: plant.MountParams) -> CoggingFit:
+    """Cogging amplitude and phase from a closed-loop regular/irregular run's command and encoder (see COGGING_*).
+
+    motor: the fitted motor (friction included); its cogging is replaced.
+
+    Raises
+    ------
+    InputError
+        An open-loop or unnamed profile, or no encoder angle or command.
+    """
+    run = rundata.read_run(profile_run)
+    name = run.meta.get("profile")
+    if run.meta.get("open_loop") or name not in ("regular", "irregular"):
+        raise InputError(f"{profile_run}: cogging needs a closed-loop regular or irregular run, got profile {name!r}")
+    duration = float(run.meta.get("duration_s") or run.trace["time_s"][-1])
+    seed = int(run.meta.get("seed") or 0)
+    poles = motor.cogging_poles
+    hw = cogging_signature(run.trace["time_s"], run.trace["encoder_rad"], run.trace["command"], poles)
+
+    def twin(amplitude: float, phase: float) -> complex:
+        m = dataclasses.replace(motor, cogging_amplitude_n_m=amplitude, cogging_phase_rad=phase)
+        return cogging_signature(*simulate_trace(run.axis, name, duration, seed, m, mount), poles)
+
+    floor = abs(twin(0.0, 0.0))
+    if not abs(hw) > COGGING_DETECTION_FACTOR * floor:
+        return CoggingFit(0.0, 0.0, abs(hw), floor, False, 1)
+    z = complex(COGGING_REFERENCE_N_M, 0.0)  # amplitude x exp(i phase)
+    for _ in range(COGGING_ROUNDS):
+        z *= hw / twin(abs(z), float(np.angle(z)))
+    return CoggingFit(abs(z), float(np.angle(z)), abs(hw), floor, True, 1 + COGGING_ROUNDS)
 
 
 def imu_noise(static_run: str) -> tuple[list[float], list[float]]:
