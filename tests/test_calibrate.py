@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
-import re
 from pathlib import Path
 
 import pytest
@@ -20,6 +19,8 @@ from twin import calibrate, identify, imu, plant, synthetic
 from twin import run as twin_run
 from twin.cli import run_main
 from twin.params import default_path
+
+from _params import edited as _edited
 
 REPO = Path(__file__).resolve().parent.parent
 K_FACTOR = 1.10  # motor constant 10 % off
@@ -35,11 +36,6 @@ def _tool():
     return mod
 
 
-def _edited(src: Path, dst: Path, key: str, value: str) -> Path:
-    text, n = re.subn(rf"^{key} = .*$", f"{key} = {value}", src.read_text(), flags=re.M)
-    assert n == 1, key
-    dst.write_text(text)
-    return dst
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,8 @@ from twin import alignment, compare, comparison, rundata, synthetic
 from twin import run as twin_run
 from twin.cli import run_main
 
+from _params import edited as _edited
+
 OFFSET_S, DRIFT_PPM = 0.007, 50.0  # issue 8's perturbations
 
 
@@ -137,15 +139,6 @@ def test_rrd_side_by_side(runs, tmp_path):
 # ---- the clock rule: shared cycle clock, or a fit that needs the same physics (issue 8) ----------
 
 K_FACTOR, FRICTION_N_M, GYRO_NOISE_FACTOR = 1.10, 0.002, 2.0  # issue 8's perturbed rig (as tests/test_calibrate.py)
-
-
-def _edited(src, dst, key: str, value: str):
-    import re
-
-    text, n = re.subn(rf"^{key} = .*$", f"{key} = {value}", src.read_text(), flags=re.M)
-    assert n == 1, key
-    dst.write_text(text)
-    return dst
 
 
 @pytest.fixture(scope="module")

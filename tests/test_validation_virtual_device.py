@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import re
 import select
 import signal
 import subprocess
@@ -51,6 +50,8 @@ from twin import protocol as P
 from twin import run as twin_run
 from twin.cli import run_main
 from twin.params import default_path
+
+from _params import edited as _edited
 
 REPO = Path(__file__).resolve().parent.parent
 START_TIMEOUT_S = 60.0  # importing MuJoCo and building the model, on a loaded machine
@@ -68,11 +69,6 @@ STATIC_S = 10.0  # the static run's length in tests/test_calibrate.py
 SWEEP_SPEED = 8.0  # seen: a 10 s sweep captured in ~1.3 s wall
 
 
-def _edited(src: Path, dst: Path, key: str, value: str) -> Path:
-    text, n = re.subn(rf"^{key} = .*$", f"{key} = {value}", src.read_text(), flags=re.M)
-    assert n == 1, key
-    dst.write_text(text)
-    return dst
 
 
 def _calibrate_tool():

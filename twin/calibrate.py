@@ -294,17 +294,12 @@ def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountP
     InputError
         An open-loop or unnamed profile, or no encoder angle.
     """
-    run = rundata.read_run(profile_run)
-    name = run.meta.get("profile")
-    if run.meta.get("open_loop") or name not in ("regular", "irregular"):
-        raise InputError(f"{profile_run}: friction needs a closed-loop regular or irregular run, got profile {name!r}")
+    run, name, duration, seed = _profile_run(profile_run, "friction")
     # On the twin's clock (twin.alignment's model).
     t_hw = run.trace["time_s"] / (1.0 + drift_ppm * 1e-6) - offset_s
     enc_hw = run.trace["encoder_rad"]
     if not np.isfinite(enc_hw).any():
         raise InputError(f"{profile_run}/trace.csv: missing column 'encoder_rad'")
-    duration = float(run.meta.get("duration_s") or run.trace["time_s"][-1])
-    seed = int(run.meta.get("seed") or 0)
     cache: dict[float, float] = {}
     cogging_at: dict[float, complex] = {}
     if cogging:
@@ -319,9 +314,7 @@ def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountP
         if f not in cache:
             m = dataclasses.replace(motor, coulomb_friction_n_m=f)
             if cogging:
-                z = warm[0]
-                sim = simulate_trace(run.axis, name, duration, seed, with_cogging(m, z), mount)
-                z *= hw_signature / cogging_signature(*sim, motor.cogging_poles)
+                z = _cogging_step(run.axis, name, duration, seed, m, mount, warm[0], hw_signature)
                 warm[0] = cogging_at[f] = z
                 m = with_cogging(m, z)
             t, enc = simulate_encoder(run.axis, name, duration, seed, m, mount)
@@ -416,26 +409,33 @@ def fit_cogging(profile_run: str, motor: plant.MotorParams, mount: plant.MountPa
     InputError
         An open-loop or unnamed profile, or no encoder angle or command.
     """
-    run = rundata.read_run(profile_run)
-    name = run.meta.get("profile")
-    if run.meta.get("open_loop") or name not in ("regular", "irregular"):
-        raise InputError(f"{profile_run}: cogging needs a closed-loop regular or irregular run, got profile {name!r}")
-    duration = float(run.meta.get("duration_s") or run.trace["time_s"][-1])
-    seed = int(run.meta.get("seed") or 0)
-    poles = motor.cogging_poles
-    hw = cogging_signature(run.trace["time_s"], run.trace["encoder_rad"], run.trace["command"], poles)
-
-    def twin(amplitude: float, phase: float) -> complex:
-        m = dataclasses.replace(motor, cogging_amplitude_n_m=amplitude, cogging_phase_rad=phase)
-        return cogging_signature(*simulate_trace(run.axis, name, duration, seed, m, mount), poles)
-
-    floor = abs(twin(0.0, 0.0))
+    run, name, duration, seed = _profile_run(profile_run, "cogging")
+    hw = cogging_signature(run.trace["time_s"], run.trace["encoder_rad"], run.trace["command"], motor.cogging_poles)
+    # The twin without cogging: what the regression finds when there is none (the detection floor).
+    none = dataclasses.replace(motor, cogging_amplitude_n_m=0.0, cogging_phase_rad=0.0)
+    floor = abs(cogging_signature(*simulate_trace(run.axis, name, duration, seed, none, mount), motor.cogging_poles))
     if not abs(hw) > COGGING_DETECTION_FACTOR * floor:
         return CoggingFit(0.0, 0.0, abs(hw), floor, False, 1)
     z = complex(COGGING_REFERENCE_N_M, 0.0)  # amplitude x exp(i phase)
     for _ in range(COGGING_ROUNDS):
-        z *= hw / twin(abs(z), float(np.angle(z)))
+        z = _cogging_step(run.axis, name, duration, seed, motor, mount, z, hw)
     return CoggingFit(abs(z), float(np.angle(z)), abs(hw), floor, True, 1 + COGGING_ROUNDS)
+
+
+def _cogging_step(axis: str, name: str, duration_s: float, seed: int, motor: plant.MotorParams, mount: plant.MountParams,
+                  z: complex, hw_signature: complex) -> complex:
+    """One ratio step: the cogging z (amplitude x exp(i phase)) scaled by the hardware's signature over the twin's at z."""
+    m = dataclasses.replace(motor, cogging_amplitude_n_m=abs(z), cogging_phase_rad=float(np.angle(z)))
+    return z * hw_signature / cogging_signature(*simulate_trace(axis, name, duration_s, seed, m, mount), motor.cogging_poles)
+
+
+def _profile_run(path: str, what: str) -> tuple[rundata.RunData, str, float, int]:
+    """A closed-loop regular/irregular run with its profile name, duration and seed (as twin.run re-makes it)."""
+    run = rundata.read_run(path)
+    name = run.meta.get("profile")
+    if run.meta.get("open_loop") or name not in ("regular", "irregular"):
+        raise InputError(f"{path}: {what} needs a closed-loop regular or irregular run, got profile {name!r}")
+    return run, name, float(run.meta.get("duration_s") or run.trace["time_s"][-1]), int(run.meta.get("seed") or 0)
 
 
 def imu_noise(static_run: str) -> tuple[list[float], list[float]]:

@@ -45,7 +45,7 @@ import numpy as np
 
 from twin.cli import atomic_file, run_main
 from twin.errors import InputError
-from twin.params import default_path, read_toml
+from twin.params import default_path, read_toml, set_keys
 
 # What a configuration may name, and the kind of each (see assets/params/dataset.toml).
 CHOICES = {"wave": ("regular", "irregular"), "axis": ("pitch", "roll"), "spectrum": ("jonswap", "pierson-moskowitz")}
@@ -128,15 +128,6 @@ def splits(cfg: dict[str, Any], n_runs: int) -> list[str]:
     return out
 
 
-def _set_keys(text: str, values: dict[str, str], where: str) -> str:
-    """Replace `key = value` lines of a shipped TOML file (keeps its comments)."""
-    for key, value in values.items():
-        text, n = re.subn(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
-        if n != 1:
-            raise RuntimeError(f"{where}: key {key} not found once")
-    return text
-
-
 def _scaled_list(text: str, key: str, factor: float) -> str:
     m = re.search(rf"(?m)^{key} = \[(.*)\]", text)
     values = [float(v) * factor for v in m.group(1).split(",")]
@@ -153,7 +144,7 @@ def parameter_files(run: dict[str, Any], folder: Path) -> list[str]:
     for key in ("significant_height_m", "peak_period_s"):
         if key in run:
             w[key] = repr(run[key])
-    (folder / "waves.toml").write_text(_set_keys(waves, w, "waves.toml"))
+    (folder / "waves.toml").write_text(set_keys(waves, w, "waves.toml"))
     args += ["--wave-params", str(folder / "waves.toml")]
     imu_text = default_path("imu").read_text()
     i = {}
@@ -161,14 +152,14 @@ def parameter_files(run: dict[str, Any], folder: Path) -> list[str]:
         i["gyro_noise_density_rad_s_rthz"] = _scaled_list(imu_text, "gyro_noise_density_rad_s_rthz", run["gyro_noise_scale"])
     if "accel_noise_scale" in run:
         i["accel_noise_density_m_s2_rthz"] = _scaled_list(imu_text, "accel_noise_density_m_s2_rthz", run["accel_noise_scale"])
-    (folder / "imu.toml").write_text(_set_keys(imu_text, i, "imu.toml"))
+    (folder / "imu.toml").write_text(set_keys(imu_text, i, "imu.toml"))
     args += ["--imu-params", str(folder / "imu.toml")]
     if "coulomb_friction_n_m" in run:
-        text = _set_keys(default_path("motor").read_text(), {"coulomb_friction_n_m": repr(run["coulomb_friction_n_m"])}, "motor.toml")
+        text = set_keys(default_path("motor").read_text(), {"coulomb_friction_n_m": repr(run["coulomb_friction_n_m"])}, "motor.toml")
         (folder / "motor.toml").write_text(text)
         args += ["--motor-params", str(folder / "motor.toml")]
     if "encoder_noise_rms_rad" in run:
-        text = _set_keys(default_path("encoder").read_text(), {"noise_rms_rad": repr(run["encoder_noise_rms_rad"])}, "encoder.toml")
+        text = set_keys(default_path("encoder").read_text(), {"noise_rms_rad": repr(run["encoder_noise_rms_rad"])}, "encoder.toml")
         (folder / "encoder.toml").write_text(text)
         args += ["--encoder-params", str(folder / "encoder.toml")]
     return args

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, TypeVar
@@ -34,6 +35,15 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not valid TOML ({e})") from None
+
+
+def set_keys(text: str, values: dict[str, str], where: str) -> str:
+    """A parameter file's text with its ``key = value`` lines replaced (comments kept); each key must be there once."""
+    for key, value in values.items():
+        text, n = re.subn(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+        if n != 1:
+            raise RuntimeError(f"{where}: key {key} not found once")
+    return text
 
 
 def default_path(name: str) -> Path:
