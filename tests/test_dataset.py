@@ -1,9 +1,11 @@
 """`python -m twin.dataset` and the baseline filters: determinism, resumption, bad input, and the filters against truth."""
 
 import json
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,14 +172,21 @@ def test_evaluate_command_prints_every_estimator(test_split):
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
 
 
-def test_ray_executor_builds_the_same_dataset(tmp_path):
-    # A real local Ray instance, started and stopped by the test.
+def _ray_env(**changes) -> dict[str, str]:
+    """This process's environment without any Ray token, plus changes."""
+    env = {k: v for k, v in os.environ.items() if k not in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_MODE")}
+    env.update(changes)
+    return env
+
+
+@pytest.fixture
+def ray_cluster(tmp_path):
+    """A real local Ray head with token authentication (Ray's default since 2.61), its own token in tmp_path."""
+    import secrets
     import shutil
     import socket
 
     pytest.importorskip("ray")
-    from pathlib import Path
-
     # The ray command sits beside this Python (a venv's bin), or on PATH.
     beside = Path(sys.executable).with_name("ray")
     ray_cli = str(beside) if beside.exists() else shutil.which("ray")
@@ -185,16 +194,36 @@ def test_ray_executor_builds_the_same_dataset(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    cfg = config(tmp_path, duration_s="1.5")
+    token = tmp_path / "ray_auth_token"
+    token.write_text(secrets.token_hex(32))  # the form `ray get-auth-token --generate` writes
+    token.chmod(0o600)
+    # Token mode set explicitly, so the test means the same on a Ray that does not default to it.
+    env = _ray_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=str(token))
     start = subprocess.run([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
-                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120)  # fmt: skip
+                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
     try:
         assert start.returncode == 0, start.stderr
-        r = subprocess.run([sys.executable, "-m", "twin.dataset", "--runs", "3", "--out", str(tmp_path / "ray"), "--config", str(cfg),
-                            "--executor", "ray", "--address", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=300)  # fmt: skip
-        assert r.returncode == 0, r.stderr
+        yield {"address": f"127.0.0.1:{port}", "env": env}
     finally:
-        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, env=env)
+
+
+def test_ray_executor_builds_the_same_dataset(tmp_path, ray_cluster):
+    cfg = config(tmp_path, duration_s="1.5")
+    cmd = [sys.executable, "-m", "twin.dataset", "--runs", "3", "--config", str(cfg), "--executor", "ray", "--address", ray_cluster["address"]]
+    # A client without the cluster's token: one line that says how to give it one, nothing written.
+    no_home = tmp_path / "home"  # no ~/.ray/auth_token there
+    no_home.mkdir()
+    for name, env in (("none", _ray_env(RAY_AUTH_MODE="token", HOME=str(no_home))),
+                      ("wrong", _ray_env(RAY_AUTH_MODE="token", HOME=str(no_home), RAY_AUTH_TOKEN="0" * 64))):  # fmt: skip
+        r = subprocess.run(cmd + ["--out", str(tmp_path / name)], capture_output=True, text=True, timeout=120, env=env)
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().splitlines()[-1].split("error: ", 1)[-1].startswith("the Ray cluster at"), r.stderr
+        assert "ray get-auth-token" in r.stderr and "RAY_AUTH_TOKEN_PATH" in r.stderr
+        assert not (tmp_path / name).exists()
+    # With the token, the same dataset as the local workers build, byte for byte.
+    r = subprocess.run(cmd + ["--out", str(tmp_path / "ray")], capture_output=True, text=True, timeout=300, env=ray_cluster["env"])
+    assert r.returncode == 0, r.stderr
     assert build(tmp_path / "local", cfg, 3, 2) == 0
     assert tree_bytes(tmp_path / "ray") == tree_bytes(tmp_path / "local")
 

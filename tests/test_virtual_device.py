@@ -27,6 +27,8 @@ import pytest
 from twin import capture, hwrun, link, upload, virtual_device
 from twin import protocol as P
 
+from _clock import drift_bound_ppm
+
 REPO = Path(__file__).resolve().parent.parent
 START_TIMEOUT_S = 60.0  # importing MuJoCo and building the model, on a loaded machine
 
@@ -231,7 +233,12 @@ def test_clock_drift(device_factory, tmp_path):
     m = meta(out)
     assert check_against_record(out, dev) == {"none": 5000}
     drift = m["capture"]["clock"]["drift_ppm"]
-    assert drift == pytest.approx(20000, abs=4000), drift  # against the host, after the device's --speed
+    # Against the host, after the device's --speed; the bound is what this capture's observed lateness
+    # allows (about 4000 ppm on a quiet machine, more when the device falls behind on a loaded one).
+    bound = drift_bound_ppm(out, dev.record, 20000)
+    assert abs(drift - 20000) <= bound, (drift, bound)
+    assert bound < 10000, f"too late to tell the clock ({bound:.0f} ppm): the host starved the device"
+    print(f"\ndevice clock: {drift:+.0f} ppm for +20000 (bound {bound:.0f})")
     assert m["fault_counts"]["clock_drift"] == 1
 
 

@@ -263,28 +263,51 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def execute(executor: str, workers: int, address: str | None, root: Path, todo: list[dict[str, Any]]):
+# What a client needs to join a cluster that has token authentication (on by default since Ray 2.61).
+RAY_TOKEN_FIX = ("copy the output of `ray get-auth-token` on the cluster's head node to ~/.ray/auth_token here, "
+                 "or set RAY_AUTH_TOKEN_PATH to a file holding it (or RAY_AUTH_TOKEN to the token)")
+
+
+def connect_ray(address: str | None):
+    """Join the Ray cluster at address (None: start a local one); the ray module, connected.
+
+    Called before anything is written, so a cluster this client cannot join
+    leaves no trace of the dataset.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--executor ray needs Ray: pip install -e '.[ray]'") from None
+    from ray.exceptions import AuthenticationError
+
+    # Ray's C++ client logs a warning line per refused RPC; the refusal is said once, below.
+    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except AuthenticationError:
+        raise InputError(f"the Ray cluster at {address} refused this client: no authentication token, or not the cluster's; {RAY_TOKEN_FIX}") from None
+    except (ConnectionError, ValueError, RuntimeError) as e:
+        raise InputError(f"cannot reach the Ray cluster at {address}: {e}") from None
+    return ray
+
+
+def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]]):
     """Build the runs, yielding each as it completes: local process workers, or Ray tasks.
 
-    Each run writes only its own folder from its own seed, so where and in which
-    order it runs changes no byte of the dataset.
+    With executor "ray", connect_ray has joined the cluster already. Each run
+    writes only its own folder from its own seed, so where and in which order
+    it runs changes no byte of the dataset.
     """
-    if not todo:
-        return
     if executor == "local":
+        if not todo:
+            return
         with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(build_run, str(root), r) for r in todo]
             for fut in as_completed(futures):
                 yield fut.result()
         return
-    try:
-        import ray
-    except ImportError:
-        raise InputError("--executor ray needs Ray: pip install -e '.[ray]'") from None
-    try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    except (ConnectionError, ValueError, RuntimeError) as e:
-        raise InputError(f"cannot reach the Ray cluster at {address}: {e}") from None
+    import ray
+
     try:
         task = ray.remote(build_run)
         pending = [task.remote(str(root.resolve()), r) for r in todo]
@@ -337,6 +360,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_config(args.config)
     root = Path(args.out)
     check_root(root, cfg)
+    if args.executor == "ray":
+        connect_ray(args.address)
     (root / "runs").mkdir(parents=True, exist_ok=True)
     with atomic_file(root / "dataset.json") as f:
         json.dump({"config": cfg}, f, indent=2)
@@ -357,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     done_sim_s = 0.0
     tty = sys.stderr.isatty()
-    for k, r in enumerate(execute(args.executor, args.workers, args.address, root, todo), 1):
+    for k, r in enumerate(execute(args.executor, args.workers, root, todo), 1):
         done_sim_s += r["duration_s"]
         wall = time.perf_counter() - t0
         left = wall / k * (len(todo) - k)

@@ -91,16 +91,36 @@ def ship_response(
     # Particular solution: one complex state phasor per input sinusoid.
     u = np.stack([excitation.force_n, excitation.moment_n_m], axis=1)  # K x 2
     xk = np.stack([np.linalg.solve(1j * w * np.eye(4) - a, b @ uk) for w, uk in zip(excitation.omega_rad_s, u)])
-    rot = np.exp(1j * np.multiply.outer(t, excitation.omega_rad_s))  # N x K
-    x_p = np.real(rot @ xk)
+    x_p = _sum_of_phasors(t, excitation.omega_rad_s, xk)
     # Homogeneous part e^{At} c with c = x0 - x_p(0), via A = V diag(lam) V^-1.
     lam, v = np.linalg.eig(a)
     coeff = np.linalg.solve(v, x0 - x_p[0])
-    x_h = np.real((np.exp(np.multiply.outer(t, lam)) * coeff) @ v.T)
+    x_h = _sum_of_phasors(t, -1j * lam, coeff[:, None] * v.T)
     x = x_p + x_h
     u_t = np.stack([excitation.force(t), excitation.moment(t)], axis=1)
-    xdot = x @ a.T + u_t @ b.T
+    xdot = _times(x, a.T) + _times(u_t, b.T)
     return x, xdot
+
+
+# Every row below is computed by elementwise operations in a fixed order, never by a matrix
+# product over the rows: BLAS blocks a product by the number of rows, so a row's last bit would
+# depend on the profile's length (a 3 s and a 5 s profile differed at 2.451 s with numpy 2.4's
+# OpenBLAS). This way a table row is a function of its time alone.
+
+def _sum_of_phasors(t: np.ndarray, omega: np.ndarray, phasors: np.ndarray) -> np.ndarray:
+    """Re(sum_k exp(j omega_k t) phasors[k]) for each t: N x M from K frequencies and K x M phasors."""
+    out = np.zeros((len(t), phasors.shape[1]), dtype=complex)
+    for w, ph in zip(omega, phasors):
+        out += np.exp(1j * w * t)[:, None] * ph
+    return np.real(out)
+
+
+def _times(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """x @ m (N x I by I x J), row by row in a fixed order."""
+    out = np.zeros((len(x), m.shape[1]))
+    for i in range(m.shape[0]):
+        out += x[:, i : i + 1] * m[i]
+    return out
 
 
 def model_profile(

@@ -66,7 +66,7 @@ DRAIN_SETTLE_S = 0.1  # after the last write, for the kernel to hand the bytes t
 NO_STEP = 0xFFFF  # step_index while no profile runs
 RECORD_COLUMNS = ("index", "seq", "msg_id", "tick", "cycle", "step_index", "encoder_count", "command",
                   "gyro_x_count", "gyro_y_count", "gyro_z_count", "accel_x_count", "accel_y_count",
-                  "accel_z_count", "status", "fault")
+                  "accel_z_count", "status", "fault", "due_s")
 
 
 class TwinLoop:
@@ -269,15 +269,16 @@ class Record:
         if self._w:
             self._w.writerow(RECORD_COLUMNS)
 
-    def add(self, index: int, seq: int, msg: tuple, fault: str, cycle: int | None = None) -> None:
+    def add(self, index: int, seq: int, msg: tuple, fault: str, cycle: int | None = None, due_s: float | None = None) -> None:
+        """One frame; due_s: the time.monotonic() at which the device's clock released it (telemetry)."""
         if self._w is None:
             return
         msg_id = P.MESSAGE_IDS[type(msg)]
         if msg_id == P.TELEMETRY:
             self._w.writerow((index, seq, msg_id, msg.tick, cycle, msg.step_index, msg.encoder_count,
-                              repr(msg.command), *msg[4:10], msg.status, fault))
+                              repr(msg.command), *msg[4:10], msg.status, fault, "" if due_s is None else repr(due_s)))
         else:
-            self._w.writerow((index, seq, msg_id) + ("",) * (len(RECORD_COLUMNS) - 4) + (fault,))
+            self._w.writerow((index, seq, msg_id) + ("",) * (len(RECORD_COLUMNS) - 5) + (fault, ""))
 
     def flush(self) -> None:
         if self._f:
@@ -451,10 +452,12 @@ class VirtualDevice:
         self.frames_produced += 1
         seq = self.seq
         self.seq = (self.seq + 1) % P.SEQ_MODULO
+        # A telemetry frame leaves when its cycle is due, as on the rig, however long the chunk took to compute.
+        due_s = None if cycle is None else self.cycle_due_s(cycle)
         if droppable and self.port.queued_bytes > OUT_QUEUE_LIMIT_BYTES:
             self._overflow = True
             self.counts["overflow"] += 1
-            self.record.add(index, seq, msg, "overflow", cycle)
+            self.record.add(index, seq, msg, "overflow", cycle, due_s)
             return
         frame = P.encode_frame(msg, seq)
         fault = self._frame_fault(index)
@@ -464,9 +467,8 @@ class VirtualDevice:
             if fault == "corrupt":
                 frame = self._corrupt(frame)
                 self.counts["corrupt"] += 1
-            # A telemetry frame leaves when its cycle is due, as on the rig, however long the chunk took to compute.
-            self.port.send(frame, 0.0 if cycle is None else self.cycle_due_s(cycle))
-        self.record.add(index, seq, msg, fault, cycle)
+            self.port.send(frame, 0.0 if due_s is None else due_s)
+        self.record.add(index, seq, msg, fault, cycle, due_s)
 
     def _frame_fault(self, index: int) -> str:
         f = self.faults

@@ -66,8 +66,13 @@ class Excitation:
 
 
 def _evaluate(omega: np.ndarray, phasors: np.ndarray, t_s) -> np.ndarray:
+    # Summed term by term, not by a matrix product, so each value depends on its own t alone
+    # (a BLAS product's rounding depends on how many t there are; twin/profile.py).
     t = np.asarray(t_s, dtype=float)
-    return np.real(np.exp(1j * np.multiply.outer(t, omega)) @ phasors)
+    out = np.zeros(t.shape, dtype=complex)
+    for w, ph in zip(omega, phasors):
+        out += np.exp(1j * w * t) * ph
+    return np.real(out)
 
 
 def load_waves(path: str | Path | None = None) -> tuple[RegularWave, IrregularWave]:
