@@ -190,3 +190,36 @@ def bandwidth_figure(runs: list[dict], window_s: tuple[float, float], title: str
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def robustness_figure(worst: list[dict], title: str):
+    """Worst MAXE over profiles and cogging phases, as maps over friction x cogging, one per encoder noise (twin.robustness)."""
+    import numpy as np
+    from matplotlib.colors import LogNorm
+
+    noises = sorted({w["encoder_noise_rad"] for w in worst})
+    fr = sorted({w["friction_n_m"] for w in worst})
+    cg = sorted({w["cogging_n_m"] for w in worst})
+    fig, axes = plt.subplots(1, len(noises), figsize=(4.2 * len(noises) + 1.2, 3.8), squeeze=False)
+    norm = LogNorm(vmin=1e-3, vmax=1.0)
+    for ax, n in zip(axes[0], noises):
+        grid = np.full((len(cg), len(fr)), np.nan)
+        notes = {}
+        for w in worst:
+            if w["encoder_noise_rad"] == n and w["inl_rad"] == worst[0]["inl_rad"]:
+                i, j = cg.index(w["cogging_n_m"]), fr.index(w["friction_n_m"])
+                grid[i, j] = w["maxe_rad"]
+                notes[i, j] = f"{w['maxe_rad']:.3f}\n{w['held']}/{w['cases']}\n{w['slip_s'] * 1e3:.0f} ms"
+        im = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", norm=norm, aspect="auto")
+        for (i, j), text in notes.items():
+            ax.text(j, i, text, ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(fr)), [f"{f * 1e3:g}" for f in fr])
+        ax.set_yticks(range(len(cg)), [f"{c * 1e3:g}" for c in cg])
+        ax.set_xlabel("Coulomb friction [mN m]")
+        ax.set_ylabel("cogging amplitude [mN m]")
+        ax.set_title(f"encoder noise {n * 1e3:g} mrad rms")
+    bar = fig.colorbar(im, ax=axes[0].tolist(), label="worst MAXE [rad]")
+    bar.ax.axhline(0.012, color="k", lw=1.5)  # the paper's bound (Table III: MAXE < 0.012 rad)
+    bar.ax.text(1.6, 0.012, " 0.012", va="center", fontsize=7, transform=bar.ax.get_yaxis_transform())
+    fig.suptitle(f"{title}: worst MAXE, runs holding (MAXE < 0.012 rad, slip < 20 ms), worst slip", fontsize=10)
+    return fig

@@ -1,0 +1,139 @@
+"""`python -m twin.robustness_cli`: map tracking over friction x cogging x encoder noise (twin/robustness.py).
+
+    python -m twin.robustness_cli --out runs/robustness            # the full grid, about 5 min on 2 cores
+    python -m twin.robustness_cli --quick --out runs/robustness    # the corners only, about 1 min
+    python -m twin.robustness_cli --friction-mnm 0 5 --motor-params calib/motor.toml --out runs/x
+
+Writes OUT/results.csv (one row per profile and disturbance), OUT/README.md
+(the worst over profiles and cogging phases per disturbance, and how many
+cases still hold MAXE < 0.012 rad and slip < 20 ms) and OUT/robustness.png
+(those worst MAXE as maps over friction and cogging, one per encoder noise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from twin import plant, robustness
+from twin.cli import atomic_file, run_main
+from twin.controller import load_controller
+from twin.encoder import load_encoder
+from twin.errors import InputError
+
+# The grid (issue 15's acceptance: friction and cogging up to 3 mN m at any phase, noise up to 0.5 mrad).
+FULL = {"friction_mnm": (0.0, 1.0, 2.0, 3.0), "cogging_mnm": (0.0, 1.5, 3.0), "phase_rad": (0.0, np.pi / 2),
+        "noise_mrad": (0.0, 0.25, 0.5)}
+QUICK = {"friction_mnm": (0.0, 3.0), "cogging_mnm": (0.0, 3.0), "phase_rad": (0.0, np.pi / 2), "noise_mrad": (0.0, 0.5)}
+OWN_FILES = ("results.csv", "README.md", "robustness.png")
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="python -m twin.robustness_cli", description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="folder for results.csv, README.md and robustness.png")
+    p.add_argument("--quick", action="store_true", help="the grid's corners only")
+    p.add_argument("--friction-mnm", type=float, nargs="+", help="Coulomb friction levels [mN m]")
+    p.add_argument("--cogging-mnm", type=float, nargs="+", help="cogging amplitudes [mN m]")
+    p.add_argument("--cogging-phase-rad", type=float, nargs="+", help="cogging phases [rad] (default 0 and pi/2)")
+    p.add_argument("--noise-mrad", type=float, nargs="+", help="encoder noise levels, rms [mrad]")
+    p.add_argument("--inl-mrad", type=float, nargs="+", default=[0.0], help="encoder INL amplitudes [mrad] (default 0)")
+    p.add_argument("--seeds", type=int, default=10, help="irregular seeds 0..N-1 per axis (default 10)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: one per core)")
+    p.add_argument("--motor-params", default=None, help="motor TOML the disturbances are added to")
+    p.add_argument("--encoder-params", default=None, help="encoder TOML")
+    p.add_argument("--controller-params", default=None, help="controller TOML")
+    p.add_argument("--gains", default=None, help="gain table TOML")
+    p.add_argument("--title", default=None, help="a line for the README and the figure (what was studied)")
+    return p.parse_args(argv)
+
+
+def check_out(out: Path) -> None:
+    """Refuse a file, or a folder holding anything but this command's own outputs."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file")
+    if out.is_dir() and any(p.name not in OWN_FILES and not p.name.startswith(".") for p in out.iterdir()):
+        raise InputError(f"--out {out}: holds other files; choose a new folder")
+
+
+def _progress(t0: float):
+    """Runs done on stderr: one updating line on a terminal, else a line per 10 %."""
+    tty, last = sys.stderr.isatty(), [-1]
+
+    def show(done: int, total: int) -> None:
+        tenth = 10 * done // total
+        if tty or tenth > last[0]:
+            last[0] = tenth
+            end = "" if tty else "\n"
+            print(f"{chr(13) if tty else ''}robustness: {done}/{total} runs ({time.perf_counter() - t0:.0f} s)", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def report(rows: list[dict], worst: list[dict], title: str, command: str) -> str:
+    held = sum(robustness.holds(r) for r in rows)
+    lines = [f"# Robustness: {title}", "", f"`{command}`", "",
+             f"{held} of {len(rows)} runs hold MAXE < {robustness.PAPER_MAXE_RAD} rad and slip < "
+             f"{robustness.SLIP_LIMIT_S * 1e3:.0f} ms (the paper's four profiles and the irregular seeds, pitch and roll; "
+             "errors of the true angle against the profile on the clock).", "",
+             "Per disturbance, the worst over profiles and cogging phases:", "",
+             "| friction [mN m] | cogging [mN m] | encoder noise [mrad] | INL [mrad] | held | worst MAXE [rad] | worst case | worst MAE [rad] | worst slip [ms] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for w in worst:
+        lines.append(f"| {w['friction_n_m'] * 1e3:g} | {w['cogging_n_m'] * 1e3:g} | {w['encoder_noise_rad'] * 1e3:g} | "
+                     f"{w['inl_rad'] * 1e3:g} | {w['held']}/{w['cases']} | {w['maxe_rad']:.4f} | {w['worst_case']} | "
+                     f"{w['mae_rad']:.4f} | {w['slip_s'] * 1e3:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    base = QUICK if a.quick else FULL
+    levels = {"friction_mnm": a.friction_mnm or base["friction_mnm"], "cogging_mnm": a.cogging_mnm or base["cogging_mnm"],
+              "phase_rad": a.cogging_phase_rad or base["phase_rad"], "noise_mrad": a.noise_mrad or base["noise_mrad"]}
+    for name, values in {**levels, "inl_mrad": a.inl_mrad}.items():
+        if any(not np.isfinite(v) or (v < 0 and name != "phase_rad") for v in values):
+            raise InputError(f"--{name.replace('_', '-')}: levels must be finite and not negative, got {values}")
+    if a.seeds < 0 or a.workers < 1:
+        raise InputError("--seeds must be at least 0 and --workers at least 1")
+    out = Path(a.out)
+    check_out(out)
+    motor = plant.load_motor(a.motor_params)
+    params = {"motor": motor, "encoder": load_encoder(a.encoder_params),
+              "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))}
+    disturbances = robustness.grid([f * 1e-3 for f in levels["friction_mnm"]], [c * 1e-3 for c in levels["cogging_mnm"]],
+                                   levels["phase_rad"], [n * 1e-3 for n in levels["noise_mrad"]], [i * 1e-3 for i in a.inl_mrad])
+    cases = robustness.paper_cases(range(a.seeds))
+    print(f"{len(cases)} profiles x {len(disturbances)} disturbances = {len(cases) * len(disturbances)} runs on {a.workers} worker(s)")
+    t0 = time.perf_counter()
+    rows = robustness.study(cases, disturbances, a.workers, _progress(t0), **params)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    worst = robustness.worst_by_disturbance(rows)
+    title = a.title or "the shipped parameters"
+    command = "python -m twin.robustness_cli " + shlex.join(argv if argv is not None else sys.argv[1:])
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_file(out / "results.csv") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(rows[0].keys())
+        w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows)
+    with atomic_file(out / "README.md") as f:
+        f.write(report(rows, worst, title, command))
+    from twin import plots
+
+    plots.save(plots.robustness_figure(worst, title), out / "robustness.png")
+    held = sum(robustness.holds(r) for r in rows)
+    print(f"wrote {out}/README.md, results.csv, robustness.png: {held}/{len(rows)} runs hold "
+          f"(worst MAXE {max(r['maxe_rad'] for r in rows):.4f} rad, worst slip {max(r['slip_s'] for r in rows) * 1e3:.0f} ms; "
+          f"{time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_main(main))
