@@ -60,17 +60,17 @@ def test_ideal_imu_is_rigid_body_kinematics_smooth_motion(tmp_path, axis, sensor
     gyro, w_kin, accel, f_kin = kinematic_imu(out)
     assert np.max(np.abs(gyro - w_kin)) < 0.01
     assert np.max(np.abs(accel - f_kin)) < 0.004
-    # The rotation is about the motor axis: sensor y for pitch, x for roll (DESIGN.md).
+    # The rotation is about the motor axis: sensor y for pitch, x for roll (docs/design.md).
     assert np.max(np.abs(gyro[:, sensor_axis])) > 2.0
     assert np.max(np.abs(np.delete(gyro, sensor_axis, axis=1))) == 0.0
-    # Before the sweep has moved it, the level rotor reads +g on z (specific force, DESIGN.md).
+    # Before the sweep has moved it, the level rotor reads +g on z (specific force, docs/design.md).
     np.testing.assert_allclose(accel[0], [0.0, 0.0, GRAVITY_M_S2], atol=0.05)
 
 
 @pytest.mark.parametrize("axis", ["pitch", "roll"])
 def test_ideal_imu_is_rigid_body_kinematics_closed_loop(tmp_path, axis):
     # In closed loop the 10 ms staircase makes the rotor's acceleration spiky
-    # (DESIGN.md), which 1 kHz differences smear: the bounds hold the rms.
+    # (docs/design.md), which 1 kHz differences smear: the bounds hold the rms.
     out = do_run(tmp_path / "r", "--profile", "irregular", "--axis", axis, "--ideal-imu", "--duration", "5")
     gyro, w_kin, accel, f_kin = kinematic_imu(out)
     assert np.sqrt(np.mean((gyro - w_kin) ** 2)) < 3e-3

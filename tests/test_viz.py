@@ -335,7 +335,7 @@ def test_trace_columns_are_the_run_folder_contract():
 
 def test_true_imu_from_groundtruth_matches_mujoco_physics():
     """A rotor turning at constant rate w about y, IMU at r = 3 cm above the axis: gyro (0, w, 0) and
-    centripetal -w^2 r along the lever (FACTS.md: -3.0 m/s^2 at 10 rad/s) on top of gravity."""
+    centripetal -w^2 r along the lever (docs/hardware.md: -3.0 m/s^2 at 10 rad/s) on top of gravity."""
     w, r = 10.0, 0.03
     t = np.arange(0, 0.2, 1e-3)
     q = w * t

@@ -15,7 +15,7 @@ the noise terms replaced by the fit; load_imu reads it).
 --bandwidth-figure draws docs/imu_bandwidth.png instead: the accelerometer of
 an IMU 30 mm off the axis under the 10 ms staircase's 100 Hz vibration, at
 three of the MAX21100's accelerometer bandwidths (odr/3, odr/9, odr/48),
-sampled at 1 kHz phase-locked to the staircase (DESIGN.md, Motor).
+sampled at 1 kHz phase-locked to the staircase (docs/design.md, Motor).
 """
 
 from __future__ import annotations
@@ -251,9 +251,9 @@ def analyse(args) -> int:
 
 # ---- the bandwidth figure (docs/imu_bandwidth.png) -------------------------------------------
 
-STAIRCASE_PERIOD_S = 0.01     # DESIGN.md, Motor: the target jumps every 10 ms
+STAIRCASE_PERIOD_S = 0.01     # docs/design.md, Motor: the target jumps every 10 ms
 LEVER_ARM_M = 0.030           # assets/params/mount.toml: 30 mm from the axis
-# assumption, shaped after DESIGN.md's "tens of rad/s^2 at 100 Hz and its
+# assumption, shaped after docs/design.md's "tens of rad/s^2 at 100 Hz and its
 # harmonics": after each jump the PI accelerates the rotor and then brakes it;
 # two Gaussian pulses of equal area, 0.25 ms wide, 40 rad/s^2 at the peak.
 PULSE_PEAK_RAD_S2 = 40.0

@@ -1,4 +1,4 @@
-"""Screenshot of a recording in the real rerun web viewer, headless (FACTS.md recipe).
+"""Screenshot of a recording in the real rerun web viewer, headless (docs/hardware.md recipe).
 
     python tools/screenshot_viewer.py pair.rrd --out docs/rerun_side_by_side.png \
         --node-modules /tmp/shot/node_modules
@@ -26,7 +26,7 @@ from twin import viz  # noqa: E402
 from twin.cli import run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 
-# playwright-core with Debian's chromium; flags from FACTS.md (no GL flags:
+# playwright-core with Debian's chromium; flags from docs/hardware.md (no GL flags:
 # chromium falls back to SwiftShader and the viewer to WebGL2).
 SHOT_JS = r"""
 const { chromium } = require('playwright-core');
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     parser.add_argument("--node-modules", default="node_modules", help="folder holding playwright-core (default ./node_modules)")
     parser.add_argument("--chromium", default="/usr/bin/chromium", help="browser executable (default /usr/bin/chromium)")
     parser.add_argument("--size", default="1600x900", help="viewport WIDTHxHEIGHT (default 1600x900)")
-    # 6 s draws a small recording (FACTS.md); a 17 MB pair under the software
+    # 6 s draws a small recording (docs/hardware.md); a 17 MB pair under the software
     # rasterizer on 2 cores was still filling its last plots at 15 s.
     parser.add_argument("--wait-s", type=float, default=30.0, help="seconds to let the viewer load and draw (default 30)")
     parser.add_argument("--web-port", type=int, default=9090)

@@ -1,7 +1,7 @@
 """Shared plumbing for the command lines: one-line errors and atomic writes.
 
 Every command answers bad input with one line on stderr and exit status 2,
-never a traceback, and never leaves a half-written output behind (DESIGN.md).
+never a traceback, and never leaves a half-written output behind (docs/design.md).
 """
 
 from __future__ import annotations

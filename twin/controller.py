@@ -7,7 +7,7 @@ whose gains are re-scheduled every 1 ms from the speed needed to reach the
 target on time (Algorithm 2). The firmware (firmware/) runs the same
 operations in the same order in float32.
 
-Deviations from the printed pseudo-code (DESIGN.md, Controller semantics),
+Deviations from the printed pseudo-code (docs/design.md, Controller semantics),
 each the evident intent of a slip in print:
 
 1. Alg. 1 line 17 compares the signed error with er_th; we use |error| <= er_th

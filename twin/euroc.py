@@ -1,4 +1,4 @@
-"""The IMU files of the run folder, in the EuRoC/ASL layout (DESIGN.md, FACTS.md).
+"""The IMU files of the run folder, in the EuRoC/ASL layout (docs/design.md, docs/hardware.md).
 
     mav0/imu0/data.csv                            timestamps [ns], gyro [rad/s], accel [m/s^2], frame S
     mav0/imu0/raw.csv                             the same samples as int16 register counts

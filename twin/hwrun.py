@@ -1,4 +1,4 @@
-"""Hardware run folders: a capture or an imported log written in the run-folder contract (DESIGN.md).
+"""Hardware run folders: a capture or an imported log written in the run-folder contract (docs/design.md).
 
     RUN/meta.json          source "hardware", where the data came from, every fault seen
     RUN/trace.csv          time_s,reference_rad,target_rad,step_index,encoder_rad,angle_rad,rate_rad_s,command

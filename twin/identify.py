@@ -7,7 +7,7 @@ fit: simulate the candidate model on the recorded command with
 until the simulated velocity matches the measured one. An equation-error
 (state-variable-filter) least-squares fit gives the starting point. A
 frequency-domain fit of Welch/CSD estimates of the same sweep comes out biased
-(FACTS.md), so it is not used.
+(docs/hardware.md), so it is not used.
 
 The record must start at rest (the sweep starts from standstill), since the
 simulation starts from zero state.

@@ -44,7 +44,7 @@ The chain, per sensor (gyroscope and accelerometer), follows the chip:
    beyond full scale); the SI outputs are exactly counts * scale.
 
 Every random draw comes from the ``np.random.Generator`` given to the model
-(STYLE.md): the constant errors in a fixed order at construction, the
+(docs/design.md): the constant errors in a fixed order at construction, the
 per-sample noise from 18 child generators split off it (``Generator.spawn``),
 one per noise channel. So the output does not depend on how the input is cut
 into chunks: a 1-hour run can be streamed chunk by chunk with the same bytes
@@ -584,7 +584,7 @@ class Max21100:
     def __init__(self, params: ImuParams, rng: np.random.Generator, input_rate_hz: float = 10000.0):
         check_imu(params)
         if not isinstance(rng, np.random.Generator):
-            raise TypeError("rng must be a numpy.random.Generator (explicit random state, STYLE.md)")
+            raise TypeError("rng must be a numpy.random.Generator (explicit random state, docs/design.md)")
         if not input_rate_hz > 0:
             raise ValueError(f"input_rate_hz must be positive, got {input_rate_hz!r}")
         p = params

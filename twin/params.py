@@ -1,6 +1,6 @@
 """Parameter files: TOML under assets/params/ loaded into frozen dataclasses.
 
-One file per parameter set is the single source of truth (DESIGN.md,
+One file per parameter set is the single source of truth (docs/design.md,
 Parameters). Each dataclass field name carries its unit; every value in the
 TOML files carries its origin in a comment beside it.
 """

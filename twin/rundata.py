@@ -1,6 +1,6 @@
 """A run folder read into arrays, with the signals derived from it, for viewing and comparison.
 
-Twin runs and hardware logs share one folder contract (DESIGN.md), but a
+Twin runs and hardware logs share one folder contract (docs/design.md), but a
 hardware run lacks some of it: empty cells in trace.csv (no true angle), no
 ground truth, maybe no IMU. :func:`read_run` reads whatever is there and
 leaves the rest as NaN or None, so a viewer shows an empty plot instead of
@@ -32,7 +32,7 @@ import numpy as np
 
 from twin.errors import InputError
 
-# trace.csv's columns, as twin.runs.TRACE_COLUMNS (DESIGN.md). Not imported
+# trace.csv's columns, as twin.runs.TRACE_COLUMNS (docs/design.md). Not imported
 # from there: twin.runs pulls in scipy through twin.csvio (0.3 s), which the
 # recording helper of twin.view would pay for nothing; tests/test_viz.py
 # holds the two equal.

@@ -1,4 +1,4 @@
-"""The run folder (DESIGN.md): the one data contract of twin runs and hardware logs.
+"""The run folder (docs/design.md): the one data contract of twin runs and hardware logs.
 
     RUN/meta.json    source, axis, profile, seed, every parameter, versions, metrics
     RUN/profile.csv  the 10 ms lookup table used

@@ -4,7 +4,7 @@ One control cycle is one mj_step (the model's timestep is the control period).
 In cycle k, at time t_k = k dt, the encoder reads the rotor, the controller
 computes mc, and the driver's voltage is held over [t_k, t_k + dt) (zero-order
 hold, as the PWM does). After the step, MuJoCo's sensordata describes the
-state at t_k, the state that step started from (FACTS.md), with the
+state at t_k, the state that step started from (docs/hardware.md), with the
 acceleration the held voltage produced: that row is the sensors' reading at t_k.
 
 The closed loop runs the sequence controller; the open loop (the chirp) plays

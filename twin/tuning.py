@@ -8,7 +8,7 @@ a PI C(s) = Kp + Ki/s gives crossover wc and phase margin pm when
 
     phi = -180 deg + pm - angle(L0(j wc)),  Kp = cos(phi)/|L0|,  Ki = -sin(phi) wc/|L0|
 
-with phi, the PI's own phase at wc, in (-90, 0] deg (FACTS.md).
+with phi, the PI's own phase at wc, in (-90, 0] deg (docs/hardware.md).
 
 The schedule (assets/params/controller.toml, [schedule]): the phase margin
 falls from pm_low_deg at the lowest speed to pm_high_deg at the highest,

@@ -1,6 +1,6 @@
 """Run folders as rerun recordings: the rig in 3D, the controller and IMU traces, two runs side by side.
 
-Every rerun call of the project is in this module (STYLE.md: its API moves).
+Every rerun call of the project is in this module (docs/design.md: its API moves).
 Import it only when a recording is asked for: ``import rerun`` alone costs
 about 0.25 s.
 

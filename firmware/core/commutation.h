@@ -1,13 +1,13 @@
 /* Sinusoidal commutation of the GBM5108 from the encoder angle (portable).
  *
  * The GBM5108-120T is a 24N22P motor: 22 magnet poles, 11 pole pairs
- * (FACTS.md; assets/params/motor.toml derives its cogging_poles = 264 =
+ * (docs/hardware.md; assets/params/motor.toml derives its cogging_poles = 264 =
  * lcm(24, 22) from the same 24N22P). One mechanical revolution is 11
  * electrical ones, so the electrical angle in AS5048A counts is
  * (11 * (count - offset)) mod 2^14, kept in integers so it never loses bits.
  *
  * The controller's command mc is the equivalent DC motor's terminal drive
- * (DESIGN.md, Motor): mc * driver_gain_v_per_unit volts, at most supply_v at
+ * (docs/design.md, Motor): mc * driver_gain_v_per_unit volts, at most supply_v at
  * |mc| = command_limit. Here it becomes a voltage vector of that fraction u of
  * the supply, in quadrature (+90 electrical degrees) with the rotor's d-axis,
  * the torque-producing direction. Phase k = 0, 1, 2 (L6234 IN1..IN3) gets
@@ -21,7 +21,7 @@
 
 #include <stdint.h>
 
-#define COMM_POLE_PAIRS 11u /* GBM5108-120T, 24N22P: 22 poles (FACTS.md) */
+#define COMM_POLE_PAIRS 11u /* GBM5108-120T, 24N22P: 22 poles (docs/hardware.md) */
 #define COMM_COUNTS 16384u  /* AS5048A counts per revolution, mechanical or electrical here */
 
 /* Electrical angle in counts of 2^14 per electrical turn. direction is +1 or -1:

@@ -1,6 +1,6 @@
 /* MAX21100 6-axis IMU: register map, configuration codes, output parsing (portable).
  *
- * No MAX21100 datasheet was found (FACTS.md). The register addresses, the bit
+ * No MAX21100 datasheet was found (docs/hardware.md). The register addresses, the bit
  * fields and the enumerations below follow the open driver that
  * assets/params/imu.toml also cites as [winer] (kriswiner/MAX21100,
  * MAX21100_LIS3MDL_MS5637_t3.ino, 2014: register map, initbypassMAX21100(),
@@ -10,7 +10,7 @@
  *   - The twelve output registers GYRO_X_H (0x24) .. ACC_Z_L (0x2F) are
  *     contiguous and big-endian (high byte first) [winer], so one 12-byte burst
  *     read gives gx, gy, gz, ax, ay, az.
- *   - WHO_AM_I (0x20) reads 0xB2 [winer, FACTS.md].
+ *   - WHO_AM_I (0x20) reads 0xB2 [winer, docs/hardware.md].
  */
 #ifndef MAX21100_H
 #define MAX21100_H

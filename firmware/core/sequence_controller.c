@@ -4,7 +4,7 @@
  * sc_update_pi_parameter() is update_pi_parameter(), sc_gains_at() is
  * gains_at(), line for line and in the same order.
  *
- * Deviations from the printed pseudo-code (DESIGN.md, Controller semantics),
+ * Deviations from the printed pseudo-code (docs/design.md, Controller semantics),
  * each the evident intent of a slip in print, the same as the Python port's:
  *
  * 1. Alg. 1 line 17 compares the signed error with er_th; we use |error| <= er_th
