@@ -62,9 +62,10 @@ def test_synthetic_offset_and_drift_are_recovered(runs):
     assert a.meta["synthetic"] and a.source == "hardware"
     assert abs(al.offset_s - OFFSET_S) < 1e-3  # issue 8: within 1 ms
     assert abs(al.drift_ppm - DRIFT_PPM) < 10.0  # issue 8: within 10 ppm
-    # Aligned, the encoder angles agree to about a count (3.8e-4 rad).
+    # Aligned, the encoder angles agree within a count (3.8e-4 rad): the shipped
+    # encoder's 0.5 mrad rms noise, resampled onto the other clock, is most of it.
     assert result["tracking_error_source"].startswith("encoder_rad")
-    assert result["angle_residual_rad"]["rms"] < 2e-4
+    assert result["angle_residual_rad"]["rms"] < 2 * np.pi / 16384
     # The same IMU samples, moved in time and back: small residuals.
     assert max(s["rms"] for s in result["imu_residuals"].values()) < 0.05
     assert not result["verdict"]["checks"]["abs_offset_s"]["passed"]  # 7 ms is past the 5 ms tolerance

@@ -19,13 +19,16 @@ DATASHEET_INL_RAD = math.radians(0.8)  # up to +-0.8 deg at 25 C
 
 @pytest.fixture()
 def params():
-    return load_encoder()
+    """The shipped encoder without noise: the exact counts the datasheet defines
+    (noise is tested on its own below)."""
+    return dataclasses.replace(load_encoder(), noise_rms_rad=0.0)
 
 
-def test_shipped_parameters_are_the_datasheet_with_noise_off(params):
-    assert params.bits == 14 and params.counts_per_rev == COUNTS
-    assert params.step_rad == pytest.approx(STEP_RAD)
-    assert params.noise_rms_rad == 0.0 and params.inl_amplitude_rad == 0.0
+def test_shipped_parameters_are_the_datasheet_with_noise_inside_its_bound():
+    shipped = load_encoder()
+    assert shipped.bits == 14 and shipped.counts_per_rev == COUNTS
+    assert shipped.step_rad == pytest.approx(STEP_RAD)
+    assert 0.0 < shipped.noise_rms_rad <= DATASHEET_NOISE_RAD and shipped.inl_amplitude_rad == 0.0
 
 
 def test_quantisation_step_and_exact_counts(params):

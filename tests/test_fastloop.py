@@ -189,7 +189,7 @@ def test_auto_falls_back_to_python_without_a_compiler(monkeypatch, capsys):
 
 
 def test_fatal_mujoco_error_raises_like_the_python_loop(tmp_path, monkeypatch):
-    """A fatal engine error inside mj_step (here: RK4 on a 600-byte arena) is the bindings' FatalError on both paths.
+    """A fatal engine error inside mj_step (here: RK4 on a 900-byte arena) is the bindings' FatalError on both paths.
 
     Without the loop's own handler MuJoCo would print the message and end the
     process; the handler is put back afterwards, and the same process goes on.
@@ -200,7 +200,7 @@ def test_fatal_mujoco_error_raises_like_the_python_loop(tmp_path, monkeypatch):
 
     monkeypatch.chdir(tmp_path)  # MuJoCo appends each fatal error to ./MUJOCO_LOG.TXT
     spec = mujoco.MjSpec.from_file(str(plant.model_path("pitch")))
-    spec.memory = 600  # enough for mj_forward, not for RK4's extra stack (found by bisection)
+    spec.memory = 900  # enough for mj_forward and Euler, not for RK4's extra stack (860-1060 do, by bisection)
     model = spec.compile()
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     handler = ctypes.c_void_p.from_address(fastloop.user_error_address()).value

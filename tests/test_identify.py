@@ -8,6 +8,7 @@ the fit reads that file. Reference: eq. (16), typed in from the paper.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -41,13 +42,11 @@ def write_trace(path: Path, time_s, encoder_rad, angle_rad, rate_rad_s, command)
                         "" if r is None else repr(float(r)), repr(float(c))])
 
 
-@pytest.fixture(scope="module")
-def chirp_run(tmp_path_factory):
-    """The twin's open-loop 1-10 Hz, 20 s sweep: 10 kHz steps, 1 kHz rows."""
-    motor = plant.load_motor()
+def simulate_chirp(folder: Path, motor, encoder_params):
+    """The twin's open-loop 1-10 Hz, 20 s sweep into folder/trace.csv: 10 kHz steps, 1 kHz rows."""
     model = plant.build_model("pitch", motor)
     data = mujoco.MjData(model)
-    enc = Encoder(load_encoder(), np.random.default_rng(42))
+    enc = Encoder(encoder_params, np.random.default_rng(42))
     dt_s = model.opt.timestep
     steps = int(round(chirp.CHIRP_DURATION_S / dt_s)) + 1
     command = chirp.chirp_command(np.arange(steps) * dt_s)
@@ -57,9 +56,18 @@ def chirp_run(tmp_path_factory):
             rows.append((data.time, enc.read(data.qpos[0]), data.qpos[0], data.qvel[0], command[k]))
         data.ctrl[0] = plant.volts_from_command(command[k], motor)
         mujoco.mj_step(model, data)
-    folder = tmp_path_factory.mktemp("chirp_run")
     t, e, a, r, c = (list(x) for x in zip(*rows))
     write_trace(folder / "trace.csv", t, e, a, r, c)
+    return t, e, a, r, c
+
+
+@pytest.fixture(scope="module")
+def chirp_run(tmp_path_factory):
+    """The chirp on the ideal rig (no friction, cogging or encoder noise), whose
+    exact model is eq. (16) and whose only residual is the encoder's quantisation."""
+    motor = dataclasses.replace(plant.load_motor(), coulomb_friction_n_m=0.0, cogging_amplitude_n_m=0.0)
+    folder = tmp_path_factory.mktemp("chirp_run")
+    t, e, a, r, c = simulate_chirp(folder, motor, dataclasses.replace(load_encoder(), noise_rms_rad=0.0))
     no_rate = tmp_path_factory.mktemp("chirp_run_no_rate")
     write_trace(no_rate / "trace.csv", t, e, a, [None] * len(r), c)
     return folder, no_rate, np.array(a), np.array(r)
@@ -91,6 +99,16 @@ def test_fit_of_the_twins_chirp_gives_eq16(chirp_run):
     result = identify.fit_second_order(trace)
     check_against_eq16(result, "rate_rad_s")
     assert result.rms_residual_rad_s < 1e-3
+
+
+def test_fit_of_the_shipped_rigs_chirp_still_gives_eq16(tmp_path):
+    """With the shipped friction, cogging and encoder noise the sweep still
+    identifies as eq. (16), as the paper's rig did (within 5 % and 3 deg over
+    1-10 Hz, DC gain within 2 %); the residual is the disturbances'."""
+    simulate_chirp(tmp_path, plant.load_motor(), load_encoder())
+    result = identify.fit_second_order(identify.load_trace(tmp_path))
+    check_against_eq16(result, "rate_rad_s, shipped rig")
+    assert result.rms_residual_rad_s > 1e-3  # friction and cogging do show
 
 
 def test_fit_from_the_encoder_when_the_rate_is_empty(chirp_run):

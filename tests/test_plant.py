@@ -23,9 +23,25 @@ GRAVITY_M_S2 = 9.81
 B0, A1, A0 = 1.1975e6, 576.4353, 1.1053e5  # eq. (16), typed in from the paper
 
 
+def ideal(motor):
+    """The shipped motor without friction or cogging: the plant that eq. (16) and
+    the rigid-body formulas describe exactly (friction and cogging are tested on
+    their own below)."""
+    return dataclasses.replace(motor, coulomb_friction_n_m=0.0, cogging_amplitude_n_m=0.0)
+
+
 @pytest.fixture(scope="module")
-def motor():
+def shipped_motor():
     return plant.load_motor()
+
+
+@pytest.fixture(scope="module")
+def motor(shipped_motor):
+    return ideal(shipped_motor)
+
+
+def ideal_model(axis):
+    return plant.build_model(axis, ideal(plant.load_motor()))
 
 
 @pytest.fixture(scope="module")
@@ -114,21 +130,21 @@ def test_built_model_with_friction_and_cogging_steps_without_warnings(axis, moto
 
 
 @pytest.mark.parametrize("axis", plant.AXES)
-def test_xml_numbers_equal_the_toml(axis, motor, mount):
-    """The XML's own copies cannot drift from motor.toml and mount.toml."""
+def test_xml_numbers_equal_the_toml(axis, shipped_motor, mount):
+    """The XML's own copies cannot drift from shipped_motor.toml and mount.toml."""
     raw = mujoco.MjModel.from_xml_path(str(plant.model_path(axis)))
     assert raw.opt.timestep == DT_S
     r, k = raw.actuator_gainprm[0, :2]
-    assert r == pytest.approx(motor.resistance_ohm, rel=1e-12)
-    assert k == pytest.approx(motor.torque_constant_n_m_a, rel=1e-12)
+    assert r == pytest.approx(shipped_motor.resistance_ohm, rel=1e-12)
+    assert k == pytest.approx(shipped_motor.torque_constant_n_m_a, rel=1e-12)
     # dcmotor stores the electrical time constant L / R.
-    assert raw.actuator_dynprm[0, 0] * r == pytest.approx(motor.inductance_h, rel=1e-9)
+    assert raw.actuator_dynprm[0, 0] * r == pytest.approx(shipped_motor.inductance_h, rel=1e-9)
     assert tuple(raw.actuator_biasprm[0, :3]) == pytest.approx(
-        (motor.cogging_amplitude_n_m, motor.cogging_poles, motor.cogging_phase_rad))
-    assert tuple(raw.actuator_ctrlrange[0]) == (-motor.supply_v, motor.supply_v)
-    assert raw.dof_damping[0] == motor.viscous_damping_n_m_s_rad
-    assert raw.dof_frictionloss[0] == motor.coulomb_friction_n_m
-    assert plant.hinge_inertia_kg_m2(raw) == pytest.approx(motor.rotor_inertia_kg_m2, rel=1e-6)
+        (shipped_motor.cogging_amplitude_n_m, shipped_motor.cogging_poles, shipped_motor.cogging_phase_rad))
+    assert tuple(raw.actuator_ctrlrange[0]) == (-shipped_motor.supply_v, shipped_motor.supply_v)
+    assert raw.dof_damping[0] == shipped_motor.viscous_damping_n_m_s_rad
+    assert raw.dof_frictionloss[0] == shipped_motor.coulomb_friction_n_m
+    assert plant.hinge_inertia_kg_m2(raw) == pytest.approx(shipped_motor.rotor_inertia_kg_m2, rel=1e-6)
     board = raw.body(plant.IMU_BOARD_BODY)
     assert tuple(board.pos) == pytest.approx(mount.imu_offset_m, abs=1e-12)
     assert raw.site("imu").bodyid[0] == board.id and not np.any(raw.site("imu").pos)
@@ -373,7 +389,7 @@ def test_cogging_torque_has_264_periods(motor):
 
 @pytest.mark.parametrize("axis", plant.AXES)
 def test_accelerometer_reads_gravity_in_the_sensor_frame(axis):
-    model = plant.build_model(axis)
+    model = ideal_model(axis)
     assert tuple(model.opt.gravity) == (0.0, 0.0, -GRAVITY_M_S2)
     for angle in (0.0, math.pi / 2, -math.pi / 2, math.pi, 0.7):
         data = state_at(model, angle)
@@ -385,7 +401,7 @@ def test_accelerometer_reads_gravity_in_the_sensor_frame(axis):
 
 def test_accelerometer_axes_at_level_and_90_degrees():
     """The headline cases, spelled out: level reads +g on z; 90 deg puts g on the right axis."""
-    pitch, roll = plant.build_model("pitch"), plant.build_model("roll")
+    pitch, roll = ideal_model("pitch"), ideal_model("roll")
     g = GRAVITY_M_S2
     np.testing.assert_allclose(sensor(pitch, state_at(pitch), "accel"), [0, 0, g], atol=1e-9)
     np.testing.assert_allclose(sensor(roll, state_at(roll), "accel"), [0, 0, g], atol=1e-9)
@@ -397,7 +413,7 @@ def test_accelerometer_axes_at_level_and_90_degrees():
 
 @pytest.mark.parametrize("axis, gyro_axis", [("pitch", 1), ("roll", 0)])
 def test_gyro_reads_the_joint_rate_on_the_motor_axis(axis, gyro_axis):
-    model = plant.build_model(axis)
+    model = ideal_model(axis)
     for angle, rate in ((0.0, 2.5), (1.1, -7.0), (-3.0, 0.3)):
         expected = np.zeros(3)
         expected[gyro_axis] = rate
@@ -406,7 +422,7 @@ def test_gyro_reads_the_joint_rate_on_the_motor_axis(axis, gyro_axis):
 
 @pytest.mark.parametrize("axis", plant.AXES)
 def test_accelerometer_feels_the_lever_arm(axis, motor, mount):
-    model = plant.build_model(axis)
+    model = ideal_model(axis)
     model.opt.gravity[:] = 0.0  # leave only the lever-arm terms
     radius_m = math.hypot(mount.imu_offset_m[0], mount.imu_offset_m[2])
     assert radius_m == pytest.approx(0.030)

@@ -29,7 +29,10 @@ def test_run_folder_contract(regular_run):
     out = regular_run
     meta = json.loads((out / "meta.json").read_text())
     assert meta["source"] == "twin" and meta["axis"] == "pitch" and meta["profile"] == "regular" and meta["seed"] == 0
-    assert meta["finished"] and meta["slip"]["cycles"] == 0
+    # The shipped rig has friction, cogging and encoder noise: a step may wait,
+    # within the paper-rig bound of 20 ms (docs/fidelity.md).
+    slip_cycles = meta["slip"]["cycles"]
+    assert meta["finished"] and 0 <= slip_cycles < 200
     assert set(meta["params"]) >= {"motor", "mount", "encoder", "controller"}
     assert meta["versions"]["mujoco"]
     header, tr = load_trace(out)
@@ -37,14 +40,17 @@ def test_run_folder_contract(regular_run):
     prof = np.loadtxt(out / "profile.csv", delimiter=",", skiprows=1)
     assert prof.shape[0] == 2001 and prof[1, 0] == pytest.approx(0.01)
     t, ref, target, step, enc, angle, rate, cmd = tr.T
-    # 1 kHz rows over the 20 s profile plus its last 10 ms step.
-    assert len(t) == 20010 and np.allclose(np.diff(t), 1e-3)
+    # 1 kHz rows over the 20 s profile plus its last 10 ms step, plus the slip.
+    assert len(t) == 20010 + round(slip_cycles / 10) and np.allclose(np.diff(t), 1e-3)
     # reference: the profile at the row's time; target: the table entry of the row's step.
     np.testing.assert_allclose(ref, np.interp(t, prof[:, 0], prof[:, 1]), atol=1e-9)
     np.testing.assert_allclose(target, prof[step.astype(int), 1], atol=1e-9)
     assert step[0] == 0 and step[-1] == 2000 and np.all(np.diff(step) >= 0)
-    # The noiseless 14-bit encoder is within half a count of the true angle.
-    assert np.max(np.abs(enc - angle)) <= np.pi / 16384 + 1e-12
+    # The 14-bit encoder reads the true angle with the noise encoder.toml sets
+    # (quantisation adds step^2 / 12 of variance, Sheppard).
+    noise_rad = meta["params"]["encoder"]["noise_rms_rad"]
+    expected_rms = np.sqrt(noise_rad**2 + (2 * np.pi / 16384) ** 2 / 12)
+    assert np.sqrt(np.mean((enc - angle) ** 2)) == pytest.approx(expected_rms, rel=0.05)
     assert np.max(np.abs(cmd)) <= meta["params"]["controller"]["command_limit"]
     # Metrics recomputed from the 1 kHz trace agree with those of every 10 kHz cycle.
     e = angle - ref
@@ -61,7 +67,7 @@ def test_maxe_below_the_papers_0_012_rad(tmp_path, axis, wave):
     assert run.main(["--profile", wave, "--axis", axis, "--out", str(out), "--quiet", "--trace-rate-hz", "100"]) == 0
     meta = json.loads((out / "meta.json").read_text())
     assert meta["tracking"]["maxe_rad"] < 0.012  # paper Table III: MAXE < 0.012 rad
-    assert meta["slip"]["cycles"] == 0
+    assert meta["slip"]["cycles"] < 200  # within 20 ms, the bound docs/fidelity.md holds the rig to
 
 
 def test_chirp_is_open_loop(tmp_path):

@@ -6,6 +6,8 @@ import re
 import numpy as np
 import pytest
 
+from _params import ideal_rig_args, noiseless_encoder
+
 from twin import allan, imu, run
 from twin.params import default_path
 
@@ -56,7 +58,11 @@ def test_ideal_imu_is_rigid_body_kinematics_smooth_motion(tmp_path, axis, sensor
     # The open-loop chirp moves smoothly, so differentiation at 1 kHz is accurate:
     # accel to (w h)^2/12 of 9 m/s^2 at 10 Hz (2e-3); the gyro also shows MuJoCo's
     # semi-implicit step, q advanced with the new rate: alpha dt / 2 = 170 * 5e-5 = 8.5e-3 rad/s.
-    out = do_run(tmp_path / "c", "--profile", "chirp", "--axis", axis, "--ideal-imu", "--duration", "10")
+    # On the ideal rig: cogging's 264 cycles per revolution put 100+ Hz wiggles in
+    # the motion that 1 kHz differences cannot follow (the closed-loop test below
+    # runs on the shipped rig).
+    out = do_run(tmp_path / "c", "--profile", "chirp", "--axis", axis, "--ideal-imu", "--duration", "10",
+                 *ideal_rig_args(tmp_path))
     gyro, w_kin, accel, f_kin = kinematic_imu(out)
     assert np.max(np.abs(gyro - w_kin)) < 0.01
     assert np.max(np.abs(accel - f_kin)) < 0.004
@@ -81,7 +87,8 @@ def test_ideal_imu_is_rigid_body_kinematics_closed_loop(tmp_path, axis):
 def test_counts_convert_exactly_and_stay_int16(tmp_path):
     out = do_run(tmp_path / "r", "--profile", "regular", "--duration", "3")
     data, raw = load(out / "mav0/imu0/data.csv"), load(out / "mav0/imu0/raw.csv")
-    assert np.array_equal(data[:, 0], raw[:, 0]) and len(data) == 3010
+    slip_cycles = json.loads((out / "meta.json").read_text())["slip"]["cycles"]
+    assert np.array_equal(data[:, 0], raw[:, 0]) and len(data) == 3010 + round(slip_cycles / 10)
     assert np.all(np.diff(data[:, 0]) == 1_000_000)  # 1 kHz ODR, int64 ns
     counts = raw[:, 1:]
     assert counts.min() >= -32768 and counts.max() <= 32767 and np.all(counts == np.round(counts))
@@ -96,12 +103,17 @@ def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
     files = ("mav0/imu0/data.csv", "mav0/imu0/raw.csv", "mav0/state_groundtruth_estimate0/data.csv", "trace.csv")
     a = do_run(tmp_path / "a", "--profile", "irregular", "--seed", "5", "--duration", "2")
     b = do_run(tmp_path / "b", "--profile", "irregular", "--seed", "5", "--duration", "2")
-    c = do_run(tmp_path / "c", "--profile", "static", "--seed", "6", "--duration", "2")
-    d = do_run(tmp_path / "d", "--profile", "static", "--seed", "7", "--duration", "2")
+    # The seed draws the encoder's noise as well as the IMU's: with a noiseless
+    # encoder two seeds give the same motion and other IMU noise.
+    quiet = ["--encoder-params", str(noiseless_encoder(tmp_path))]
+    c = do_run(tmp_path / "c", "--profile", "static", "--seed", "6", "--duration", "2", *quiet)
+    d = do_run(tmp_path / "d", "--profile", "static", "--seed", "7", "--duration", "2", *quiet)
+    e = do_run(tmp_path / "e", "--profile", "static", "--seed", "7", "--duration", "2")
     for f in files:
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
     assert (c / "trace.csv").read_bytes() == (d / "trace.csv").read_bytes()  # same motion
     assert (c / files[0]).read_bytes() != (d / files[0]).read_bytes()  # other noise
+    assert (d / "trace.csv").read_bytes() != (e / "trace.csv").read_bytes()  # the shipped encoder is noisy
 
 
 def test_a_fast_profile_clips_the_gyro(tmp_path):

@@ -143,15 +143,15 @@ def calibration(rig):
     """tools/calibrate.py on the captures, as on the rig: ``--sweep SWEEP --profile-run RUN``.
 
     The sweep's fit of the motor is biased by the friction it cannot model (g
-    6 % low), which a friction fit on that motor would absorb (seen: 1.44 mN m
-    for 2); the tool's refinement round corrects the sweep's fit through the
-    twin and fits the friction again. Deterministic: the device's loop is
-    seeded and its physics does not depend on its clock.
+    6 % low), and the profile run's torque balance by the 1 kHz log; the tool
+    reads both biases off twin repeats of the two experiments and takes them
+    out (4 repeats per round here, to keep the test short). Deterministic: the
+    device's loop is seeded and its physics does not depend on its clock.
     """
     tool = _calibrate_tool()
     out = rig["root"] / "calib"
     assert run_main(tool.main, ["--sweep", str(rig["sweep"]), "--profile-run", str(rig["hw"]), "--static", str(rig["static"]),
-                                "--out", str(out), "--no-check"]) == 0
+                                "--replicas", "4", "--out", str(out), "--no-check"]) == 0
     friction_out = motor_out = out
     return {"friction": plant.load_motor(friction_out / "motor.toml"), "motor": plant.load_motor(motor_out / "motor.toml"),
             "imu": imu.load_imu(out / "imu.toml"),
@@ -209,7 +209,7 @@ def test_calibration_recovers_friction(calibration):
 
 
 def test_calibration_recovers_the_motor_constant(calibration):
-    assert calibration["motor_summary"]["synthetic"] and "motor" in calibration["motor_summary"]
+    assert calibration["motor_summary"]["synthetic"] and "model" in calibration["motor_summary"]["rig"]
     k, truth = calibration["motor"].torque_constant_n_m_a, plant.load_motor().torque_constant_n_m_a * K_FACTOR
     print(f"\nmotor constant fitted {k:.5f} N m/A (true {truth:.5f})")
     assert k == pytest.approx(truth, rel=0.10)  # issue 8: within 10 %

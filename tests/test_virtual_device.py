@@ -362,7 +362,9 @@ def test_capture_ends_with_the_profile(device_factory, tmp_path):
     m = meta(out)
     assert m["capture"]["end"] == "finished" and m["faults"] == []
     tel = np.genfromtxt(out / "telemetry.csv", delimiter=",", names=True)
-    # 201 table points of 10 ms: 2010 running frames, then the one frame that shows the end.
-    assert len(tel) == 2011 and tel["status"][-1].astype(int) & P.ST_DONE
+    # 201 table points of 10 ms: 2010 running frames (more by the schedule's slip,
+    # within the 20 ms the rig is held to: the device's plant has the shipped
+    # friction, cogging and encoder noise), then the one frame that shows the end.
+    assert 2011 <= len(tel) < 2011 + 20 and tel["status"][-1].astype(int) & P.ST_DONE
     assert not tel["status"][-1].astype(int) & P.ST_RUNNING and tel["step_index"][-1] == 200
     assert np.all(tel["status"][:-1].astype(int) & P.ST_RUNNING)

@@ -18,7 +18,11 @@ from twin import plant, run, rundata, view
 from twin.cli import run_main
 
 TIMELINE = "profile_time"
-TRACE_ROWS = 20010  # 1 kHz over the 20 s profile plus its last 10 ms step
+def rows(run_folder) -> int:
+    """1 kHz rows over the 20 s profile plus its last 10 ms step and the schedule's slip."""
+    return 20010 + round(json.loads((run_folder / "meta.json").read_text())["slip"]["cycles"] / 10)
+
+
 CONTROLLER_SERIES = ("controller/angle_rad/reference", "controller/angle_rad/target", "controller/angle_rad/encoder",
                      "controller/angle_rad/true", "controller/error_rad/controller", "controller/error_rad/tracking",
                      "controller/command", "controller/step_index", "controller/slip_s")
@@ -134,10 +138,10 @@ def test_single_run_recording(twin_run):
     # Every series, each with one sample per row of its file.
     for tail in CONTROLLER_SERIES:
         times, values = scalars(rec, f"/twin/{tail}")
-        assert len(values) == TRACE_ROWS, tail
+        assert len(values) == rows(twin_run), tail
         np.testing.assert_array_equal(times, t_ns)
     for tail in IMU_SERIES:
-        assert len(scalars(rec, f"/twin/{tail}")[1]) == len(imu) == 20010, tail
+        assert len(scalars(rec, f"/twin/{tail}")[1]) == len(imu) == rows(twin_run), tail
     assert not any(e.endswith("/saturated") for e in rec)  # the shipped IMU does not saturate on this profile
     # Values against the run folder.
     columns = {"reference": 1, "target": 2, "encoder": 4, "true": 5}
@@ -167,7 +171,7 @@ def test_single_run_recording(twin_run):
     assert "Cylinders3D:radii" in rec["/twin/rig/stand/rotor/rotor_bell"]
     assert "Arrows3D:vectors" in rec["/twin/rig/stand/rotor/imu_board/imu"]
     times, quats = rec["/twin/rig/stand/rotor"]["Transform3D:quaternion"]
-    assert len(quats) == TRACE_ROWS
+    assert len(quats) == rows(twin_run)
     np.testing.assert_array_equal(times, t_ns)
     k = int(np.argmax(np.abs(trace[:, 5])))
     half = 0.5 * trace[k, 5]
@@ -181,28 +185,28 @@ def test_side_by_side_recording(twin_run, pair):
     verify(rrd)
     rec = read_rrd(rrd)
     for tail in CONTROLLER_SERIES:
-        assert len(scalars(rec, f"/twin/{tail}")[1]) == TRACE_ROWS
+        assert len(scalars(rec, f"/twin/{tail}")[1]) == rows(twin_run)
     # The hardware run lacks the true angle and ground truth: those series are absent, the rest is there.
     missing = {"controller/angle_rad/true", "controller/error_rad/tracking"} | {t for t in IMU_SERIES if t.endswith("/true")}
     for tail in CONTROLLER_SERIES + IMU_SERIES:
         assert (f"/hardware/{tail}" in rec) == (tail not in missing), tail
         if tail not in missing:
-            assert len(scalars(rec, f"/hardware/{tail}")[1]) == 20010, tail
+            assert len(scalars(rec, f"/hardware/{tail}")[1]) == rows(twin_run), tail
     # Both rotors: the hardware one turns with its encoder.
     trace = csv_rows(twin_run / "trace.csv")
     _, quats = rec["/hardware/rig/stand/rotor"]["Transform3D:quaternion"]
     k = int(np.argmax(np.abs(trace[:, 4])))
     np.testing.assert_allclose(quats[k][0][1], np.sin(0.5 * trace[k, 4]), atol=1e-6)
-    assert len(rec["/twin/rig/stand/rotor"]["Transform3D:quaternion"][1]) == TRACE_ROWS
+    assert len(rec["/twin/rig/stand/rotor"]["Transform3D:quaternion"][1]) == rows(twin_run)
     # Placed side by side.
     offsets = [rec[f"/{r}/rig"]["Transform3D:translation"][1][0][0] for r in ("hardware", "twin")]
     assert offsets[0][0] != offsets[1][0]
     # Differences (twin - hardware): the encoders are the same samples, so zero;
     # signals that only one run has get no difference.
     times, diff = scalars(rec, "/difference/controller/angle_rad/encoder")
-    assert len(diff) == TRACE_ROWS and np.all(diff == 0.0)
+    assert len(diff) == rows(twin_run) and np.all(diff == 0.0)
     assert "/difference/controller/angle_rad/true" not in rec and "/difference/imu/gyro_rad_s/y/true" not in rec
-    assert len(scalars(rec, "/difference/imu/gyro_rad_s/y/measured")[1]) == 20010
+    assert len(scalars(rec, "/difference/imu/gyro_rad_s/y/measured")[1]) == rows(twin_run)
     origins = view_origins(rrd)
     assert {"/hardware/controller/angle_rad", "/twin/controller/angle_rad", "/difference/controller/angle_rad",
             "/hardware/imu/gyro_rad_s", "/twin/imu/gyro_rad_s"} <= origins["TimeSeries"]
@@ -241,7 +245,7 @@ def test_hardware_run_with_nothing_optional(twin_run, tmp_path):
     shutil.rmtree(hw / "mav0")
     (hw / "profile.csv").unlink()
     counts = viz.write_rrd(tmp_path / "bare.rrd", [rundata.read_run(hw)], ["hardware"])
-    assert counts["/hardware/controller/angle_rad/encoder"] == TRACE_ROWS
+    assert counts["/hardware/controller/angle_rad/encoder"] == rows(twin_run)
     assert not any("/imu/" in e or "slip" in e for e in counts)  # no step period known: no slip
     assert "/hardware/rig/stand/rotor" in read_rrd(tmp_path / "bare.rrd")
 
@@ -283,9 +287,9 @@ def test_slip_is_derived_from_the_step_index():
 def test_slip_matches_the_controller_on_a_slipping_run(tmp_path):
     from twin.params import default_path
 
-    # 3 mN m of dry friction: the PI falls behind and steps wait for the error threshold.
+    # 5 mN m of dry friction: the PI falls behind and steps wait for the error threshold.
     text = default_path("motor").read_text()
-    lines = [("coulomb_friction_n_m = 0.003" if line.startswith("coulomb_friction_n_m") else line) for line in text.splitlines()]
+    lines = [("coulomb_friction_n_m = 0.005" if line.startswith("coulomb_friction_n_m") else line) for line in text.splitlines()]
     (tmp_path / "motor.toml").write_text("\n".join(lines) + "\n")
     out = tmp_path / "slip"
     assert run.main(["--profile", "regular", "--duration", "4", "--no-imu", "--quiet", "--out", str(out),

@@ -9,10 +9,12 @@ Each input is a run folder (hardware, or any run) and each is optional:
                    chirp) or the closed-loop sweep, which is what the rig can play
                    (tools/capture.py --profile sweep): driver gain, inductance and
                    motor constant (R fixed, J from the model; twin/calibrate.py says how)
-    --profile-run  a closed-loop regular/irregular run: Coulomb friction (1-D least
-                   squares over twin runs), with the motor of --chirp, and cogging (its
-                   line in the command, against the twin's); --offset-s and
-                   --drift-ppm put its clock on the twin's (from twin.compare)
+    --profile-run  a closed-loop regular/irregular run: Coulomb friction and cogging
+                   from its torque balance, with the motor of --chirp
+                   Both fits' biases are read off --replicas twin repeats of the two
+                   experiments and taken out; their spread gives each fitted value's
+                   uncertainty (+-2 standard deviations, in calibration.md and the
+                   fitted files' comments)
     --static       a static run: the gyro and accelerometer white-noise densities
                    (Allan deviation, as tools/allan.py)
     --static-poses a run of assets/profiles/static_poses.csv (holds about the hinge and
@@ -65,16 +67,12 @@ def parse_args(argv):
     p.add_argument("--imu-params", default=None, help="base IMU TOML (default assets/params/imu.toml)")
     p.add_argument("--mount-params", default=None, help="mount TOML (default assets/params/mount.toml)")
     p.add_argument("--out", required=True, help="folder to write motor.toml, imu.toml, calibration.json/.md")
-    p.add_argument("--offset-s", type=float, default=0.0, help="--profile-run's clock offset against the twin (twin.compare's report; default 0)")
-    p.add_argument("--drift-ppm", type=float, default=0.0, help="--profile-run's clock drift against the twin (twin.compare's report; default 0)")
-    p.add_argument("--refine", type=int, default=1, help="with --chirp and --profile-run: rounds of correcting the chirp fit for the "
-                                                          "fitted friction and refitting the friction (default 1)")
+    p.add_argument("--replicas", type=int, default=calibrate.REPLICAS,
+                   help=f"twin repeats per bias round for the motor and friction fits' bias and uncertainty (default {calibrate.REPLICAS})")
     p.add_argument("--no-check", action="store_true", help="skip re-running the twin to measure the improvement")
     args = p.parse_args(argv)
-    if not (abs(args.offset_s) < 1.0 and abs(args.drift_ppm) < 1e4):
-        raise InputError("--offset-s must lie within +-1 s and --drift-ppm within +-1e4")
-    if not 0 <= args.refine <= 5:
-        raise InputError(f"--refine must be 0-5, got {args.refine}")
+    if not 2 <= args.replicas <= 100:
+        raise InputError(f"--replicas must be 2-100, got {args.replicas}")
     if not (args.chirp or args.profile_run or args.static or args.static_poses):
         raise InputError("give at least one of --chirp, --profile-run, --static, --static-poses")
     return args
@@ -136,49 +134,25 @@ def main(argv=None) -> int:
     synthetic = any(d and rundata.read_run(d).meta.get("synthetic")
                     for d in (args.chirp, args.profile_run, args.static, args.static_poses))
 
-    if args.chirp:
-        print(f"fitting the motor to {args.chirp} ...", file=sys.stderr)
-        fit = calibrate.fit_motor(args.chirp, motor, mount)
-        motor = fit.motor
-        for k in ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit"):
-            notes[k] = f"fitted: {cmd} (chirp G(s) b0 {fit.model.b0:.6g}, a1 {fit.model.a1:.6g}, a0 {fit.model.a0:.6g}; R fixed, J {fit.inertia_kg_m2:.6g} kg m^2 from the model)"
-        summary["motor"] = {"b0": fit.model.b0, "a1": fit.model.a1, "a0": fit.model.a0, "inertia_kg_m2": fit.inertia_kg_m2,
-                            "rms_residual_rad_s": fit.rms_residual_rad_s, **{k: getattr(motor, k) for k in
-                            ("resistance_ohm", "inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit")}}
-    if args.profile_run:
-        print(f"fitting Coulomb friction to {args.profile_run} (a twin run per evaluation) ...", file=sys.stderr)
-        ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm)
-        rounds = args.refine if args.chirp else 0
-        for _ in range(rounds):
-            # The chirp's fit is biased by the friction it cannot model: correct it through
-            # the twin, then fit the friction again on the corrected motor (twin/calibrate.py).
-            print("refining the motor for the friction, then the friction ...", file=sys.stderr)
-            with tempfile.TemporaryDirectory() as work:
-                refined = calibrate.refine_motor_for_friction(args.chirp, fit, ff.coulomb_friction_n_m, mount, work)
-            motor = refined.motor
-            ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm)
-        if args.chirp:
-            for k in ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit"):
-                summary["motor"][k] = getattr(motor, k)
-                notes[k] += f"; corrected for the fitted friction ({rounds} round(s))" if rounds else ""
-        motor = dataclasses.replace(motor, coulomb_friction_n_m=ff.coulomb_friction_n_m)
-        print(f"looking for cogging in {args.profile_run} ...", file=sys.stderr)
-        cf = calibrate.fit_cogging(args.profile_run, motor, mount)
-        if cf.detected:
-            # Cogging makes the schedule slip too, which the friction fit took for friction, and the cogging read
-            # from the command depends on the friction: fit the two together (twin/calibrate.py fit_friction).
-            print("cogging seen: fitting friction and cogging together ...", file=sys.stderr)
-            ff = calibrate.fit_friction(args.profile_run, motor, mount, args.offset_s, args.drift_ppm, cogging=True)
-            motor = dataclasses.replace(motor, coulomb_friction_n_m=ff.coulomb_friction_n_m,
-                                        cogging_amplitude_n_m=ff.cogging_amplitude_n_m, cogging_phase_rad=ff.cogging_phase_rad)
-            cf = dataclasses.replace(cf, amplitude_n_m=ff.cogging_amplitude_n_m, phase_rad=ff.cogging_phase_rad,
-                                     evaluations=cf.evaluations + ff.evaluations)
-            for k in ("cogging_amplitude_n_m", "cogging_phase_rad"):
-                notes[k] = (f"fitted: {cmd} (the command's line at {motor.cogging_poles} x the rate against the twin's, "
-                            "with the friction, twin/calibrate.py fit_friction(cogging=True))")
-        notes["coulomb_friction_n_m"] = f"fitted: {cmd} (1-D least squares of the encoder angle over {ff.evaluations} twin runs)"
-        summary["friction"] = dataclasses.asdict(ff)
-        summary["cogging"] = dataclasses.asdict(cf)
+    if args.chirp or args.profile_run:
+        what = " and ".join(w for w, d in (("the motor", args.chirp), ("friction and cogging", args.profile_run)) if d)
+        print(f"fitting {what}, then {calibrate.BIAS_ROUNDS} x {args.replicas} twin repeats for the bias and the "
+              "uncertainty ...", file=sys.stderr)
+        rig = calibrate.fit_rig(args.chirp, args.profile_run, motor, mount, args.replicas,
+                                progress=lambda line: print(f"  {line}", file=sys.stderr))
+        motor = rig.motor
+        how = (f"bias from {calibrate.BIAS_ROUNDS} x {rig.replicas} twin repeats taken out; +- {calibrate.COVERAGE_K:g} "
+               "standard deviations of theirs")
+        for k, u in rig.uncertainty.items():
+            source = (f"chirp G(s) fit, R fixed, J {rig.inertia_kg_m2:.6g} kg m^2 from the model" if k in calibrate.RIG_KEYS[:3]
+                      else "the profile run's torque balance")
+            notes[k] = f"fitted: {cmd} ({source}; {how}): {getattr(motor, k):.6g} +- {u:.2g}"
+        summary["rig"] = {"replicas": rig.replicas, "bias_rounds": calibrate.BIAS_ROUNDS, "coverage_k": calibrate.COVERAGE_K,
+                          "inertia_kg_m2": rig.inertia_kg_m2, "resistance_ohm": motor.resistance_ohm,
+                          "fitted": {k: getattr(motor, k) for k in rig.uncertainty}, "uncertainty": rig.uncertainty,
+                          "first_pass": rig.first_pass, "bias": rig.bias}
+        if rig.model is not None:
+            summary["rig"]["model"] = {"b0": rig.model.b0, "a1": rig.model.a1, "a0": rig.model.a0}
     if args.static:
         print(f"fitting the IMU noise to {args.static} ...", file=sys.stderr)
         gyro, accel = calibrate.imu_noise(args.static)
@@ -238,17 +212,16 @@ def report(summary: dict) -> str:
     lines = ["# Calibration", "", f"`{summary['command']}`", ""]
     if summary["synthetic"]:
         lines += ["**SYNTHETIC**: fitted to SYNTHETIC runs (made from twin runs, or captured from the virtual device), not to real hardware.", ""]
-    if "motor" in summary:
-        m = summary["motor"]
-        lines += [f"- motor (chirp): G(s) b0 {m['b0']:.6g}, a1 {m['a1']:.6g}, a0 {m['a0']:.6g} -> L {m['inductance_h']:.6g} H, "
-                  f"K {m['torque_constant_n_m_a']:.6g} N m/A, g {m['driver_gain_v_per_unit']:.6g} V/unit (R {m['resistance_ohm']:g} ohm fixed)"]
-    if "friction" in summary:
-        f = summary["friction"]
-        lines += [f"- Coulomb friction: {f['coulomb_friction_n_m']:.6g} N m (encoder RMS difference {f['rms_diff_before_rad']:.4g} -> {f['rms_diff_rad']:.4g} rad)"]
-    if "cogging" in summary:
-        c = summary["cogging"]
-        lines += [f"- cogging: {c['amplitude_n_m']:.6g} N m at phase {c['phase_rad']:.4g} rad" if c["detected"] else
-                  f"- cogging: not seen (signature {c['signature']:.3g} against the twin's floor {c['floor']:.3g}): left at the base value"]
+    if "rig" in summary:
+        r = summary["rig"]
+        lines += [f"- motor and friction, value +- {r['coverage_k']:g} standard deviations of {r['replicas']} twin repeats "
+                  f"(after {r['bias_rounds']} rounds of taking their bias out):"]
+        if "model" in r:
+            m = r["model"]
+            lines.append(f"  - identification fit G(s): b0 {m['b0']:.6g}, a1 {m['a1']:.6g}, a0 {m['a0']:.6g} "
+                         f"(R {r['resistance_ohm']:g} ohm fixed, J {r['inertia_kg_m2']:.6g} kg m^2)")
+        for k, v in r["fitted"].items():
+            lines.append(f"  - {k}: {v:.6g} +- {r['uncertainty'][k]:.2g} (first pass {r['first_pass'][k]:.6g})")
     if "imu" in summary:
         i = summary["imu"]
         lines += ["- gyro noise density [rad/s/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["gyro_noise_density_rad_s_rthz"]),

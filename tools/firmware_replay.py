@@ -101,13 +101,17 @@ class TieWatch(SequenceController):
       velocity:  | |slope - rps| - v_th | / max(|slope|, |rps|)   (Alg. 2)
       limit:     |  |mc| - limit  | / (|tkp error| + |tki int|)    (Constrained)
     and `scale`, the size of the command's terms, the yardstick of its
-    rounding: a PI sum that cancels towards zero has no relative precision.
+    rounding: a PI sum that cancels towards zero has no relative precision,
+    and neither has an integral whose errors cancel (a noisy encoder jittering
+    by a count about its target), so the integral's term counts with the sum
+    of the |error| it added up since its last reset.
     """
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.margins = {"threshold": [], "velocity": [], "limit": []}  # (relative margin, cycle)
         self.scale = 0.0
+        self.abs_integral = 0.0  # sum of |error| since the integral's last reset
 
     def update_pi_parameter(self, cp: float) -> None:
         remaining_s = max(self.p.step_period_s - self.apd * self._dt, self._dt)
@@ -125,13 +129,14 @@ class TieWatch(SequenceController):
             gap = abs(error - self.p.error_threshold_rad)
             self.margins["threshold"].append((gap / self.p.error_threshold_rad, self.cycles))
         integral = (0.0 if advance else self.integral) + error
+        self.abs_integral = (0.0 if advance else self.abs_integral) + abs(error)
         cycle = self.cycles
         mc = super().step(cp)
         p_term, i_term = self.tkp * error, self.tki * integral  # gains as step() used them
         terms = abs(p_term) + abs(i_term)
         if terms > 0:
             self.margins["limit"].append((abs(abs(p_term + i_term) - self.p.command_limit) / terms, cycle))
-        self.scale = max(abs(mc), terms)
+        self.scale = max(abs(mc), abs(p_term) + abs(self.tki) * self.abs_integral)
         return mc
 
     def closest(self) -> dict[str, tuple[float, int]]:
@@ -347,8 +352,9 @@ def compare(py: dict, c: dict[str, np.ndarray]) -> dict:
     """Where the C core and the Python port agree, cycle by cycle.
 
     Commands are compared relative to their size, `scale` = max(|mc|, |tkp error|
-    + |tki int|) from the Python side: the rounding of a sum is relative to its
-    terms, so a command that cancels towards zero is held to 1e-5 of its terms,
+    + |tki| sum |error|) from the Python side (the sum over the errors the integral
+    added since its reset): the rounding of a sum is relative to its terms, so
+    a command that cancels towards zero is held to 1e-5 of its terms,
     not of itself (which no floating point could give). `max_rel_to_command`
     gives the plain |mc|-relative figure too, for the report.
     """

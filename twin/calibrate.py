@@ -20,20 +20,17 @@ Three fits, each from the run that shows its parameter best:
 
    Three numbers fit three unknowns; R and J cannot be told apart from L, K, g
    by this experiment (only the ratios enter G), hence fixed.
-2. **Coulomb friction, from a closed-loop profile run.** A 1-D least squares:
-   the twin is re-run (the same profile, controller and encoder model, the
-   motor of step 1) with friction f and the RMS difference between its encoder
-   angle and the hardware's is minimised over f. Friction makes the sequence
-   controller's steps wait at reversals (the schedule slips), which that
-   difference sees strongly; the objective is not smooth at small f (encoder
-   counts), so a log-spaced grid brackets the minimum and a bounded Brent
-   search refines it. Each twin run costs about 0.4 s per 10 s of profile.
-   **Cogging, from the same run** (:func:`fit_cogging`, see COGGING_*): its
-   line in the command at cogging_poles x the rate, scaled by the twin's
-   line for a known cogging; when it is seen, friction and cogging are fitted
-   together (fit_friction(cogging=True)), since both make the schedule slip.
-   On the twin: 3 mN m at 0.7 rad with 2 mN m of friction came back as
-   2.96 mN m at 0.71 rad and 1.93 mN m (10 s regular run, 44 twin runs).
+2. **Coulomb friction and cogging, from a closed-loop profile run**
+   (:func:`torque_balance`): with the motor of step 1, the logged command
+   and encoder angle give the motor's torque and the rotor's acceleration;
+   what is left of the torque balance is f sgn(w) and the cogging's
+   A sin(N q + phi), a linear least-squares fit (continuous in the data, so a
+   tiny change of the hardware moves it a little, not by a threshold's jump).
+   **Both fits' biases and their uncertainty** (:func:`fit_rig`): the twin
+   repeats the two experiments with the fitted parameters and other encoder
+   noise (REPLICAS times); the replicas' mean fit against the parameters
+   they ran with is each fit's bias, taken out, and their spread gives the
+   reported uncertainty (COVERAGE_K standard deviations).
 3. **IMU noise, from a static run.** The overlapping Allan deviation of each
    gyro and accelerometer axis (twin.allan.overlapping_adev) and its white-
    noise line (fit_noise) give the noise densities, as tools/allan.py does;
@@ -47,8 +44,8 @@ MJCF parameters by open-loop rollouts (mujoco.rollout, no Python callbacks),
 while friction only shows in closed loop with the 10 kHz sequence controller
 and the encoder in the loop, which twin.simulate runs step by step; (c) the
 motor's part is three numbers of a linear transfer function that
-twin.identify already fits (and checks against eq. 16). A 1-D search over
-twin.simulate is simpler and runs the very loop the twin runs.
+twin.identify already fits (and checks against eq. 16). The torque balance
+needs no rollout at all, and the replicas run the very loop the twin runs.
 """
 
 from __future__ import annotations
@@ -57,19 +54,9 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import optimize
 
 from twin import allan, identify, plant, rundata, simulate
 from twin.errors import InputError
-
-# Friction search range: 0 to 20 mN m. assumption: above that the sequence
-# controller cannot follow the profiles at all (10 mN m already slips by
-# seconds in a 10 s regular run), so a hardware run that follows its profile
-# lies inside.
-FRICTION_MAX_N_M = 0.02
-# 0 and ten log-spaced values from 0.1 mN m (a factor 1.8 apart): coarse enough
-# to be cheap, fine enough that the minimum's neighbours bracket it.
-FRICTION_GRID = np.concatenate([[0.0], np.geomspace(1e-4, FRICTION_MAX_N_M, 10)])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,286 +134,288 @@ def fit_motor(chirp_run: str, base: plant.MotorParams, mount: plant.MountParams)
                     inertia_kg_m2=inertia, rms_residual_rad_s=result.rms_residual_rad_s)
 
 
-def model_of(motor: plant.MotorParams, inertia_kg_m2: float) -> identify.SecondOrderModel:
-    """G(s) of a DC motor: b0 = g K / (L J), a1 = R / L, a0 = K^2 / (L J) (the inverse of motor_from_model)."""
-    lj = motor.inductance_h * inertia_kg_m2
-    return identify.SecondOrderModel(b0=motor.driver_gain_v_per_unit * motor.torque_constant_n_m_a / lj,
-                                     a1=motor.resistance_ohm / motor.inductance_h, a0=motor.torque_constant_n_m_a**2 / lj)
-
-
-def refine_motor_for_friction(chirp_run: str, fit: MotorFit, friction_n_m: float, mount: plant.MountParams,
-                              work_dir: str) -> MotorFit:
-    """Take the friction's bias out of the chirp fit: one fixed-point step through the twin.
-
-    Coulomb friction is not in the linear G(s), so a chirp (or sweep) of a motor with
-    friction fits slightly different coefficients (seen: with 2 mN m, L 6 %
-    and g 3.5 % low, which then pulls the friction fit 20 % low). The twin
-    with the fitted motor and friction is run on the same chirp and fitted the
-    same way; each coefficient of the hardware's fit is scaled by
-    (the twin's true coefficient / its fitted one) and mapped back.
-
-    Parameters
-    ----------
-    chirp_run : str
-        The open-loop chirp run fitted by :func:`fit_motor`.
-    fit : MotorFit
-        That fit.
-    friction_n_m : float
-        Coulomb friction from :func:`fit_friction`.
-    mount : plant.MountParams
-        The mount.
-    work_dir : str
-        A scratch folder for the twin's chirp run.
-
-    Returns
-    -------
-    MotorFit
-        The corrected motor (its friction set).
-    """
-    import contextlib
-    import io
-    from pathlib import Path
-
-    from twin import run as twin_run
-
-    run = rundata.read_run(chirp_run)
-    kind = identification_kind(run)
-    hw_trace = identify.load_trace(run.path)
-    velocity = "encoder" if hw_trace.velocity_source == "encoder_rad" else "rate"
-    motor = dataclasses.replace(fit.motor, coulomb_friction_n_m=friction_n_m)
-    params = Path(work_dir) / "motor_refine.toml"
-    params.write_text(motor_toml(motor, {}, "scratch: twin/calibrate.py refine_motor_for_friction"))
-    out = Path(work_dir) / "chirp_refine"
-    # The same experiment on the twin: the chirp in open loop, the sweep through the controller.
-    argv = ["--profile", kind, "--axis", run.axis, "--no-imu", "--quiet", "--motor-params", str(params), "--out", str(out),
-            "--seed", str(int(run.meta.get("seed") or 0))]
-    if run.meta.get("duration_s"):
-        argv += ["--duration", repr(float(run.meta["duration_s"]))]
-    with contextlib.redirect_stdout(io.StringIO()):
-        twin_run.main(argv)
-    sim = identify.fit_second_order(identify.load_trace(out, velocity)).model
-    true = model_of(motor, fit.inertia_kg_m2)
-    g = identify.SecondOrderModel(b0=fit.model.b0 * true.b0 / sim.b0, a1=fit.model.a1 * true.a1 / sim.a1,
-                                  a0=fit.model.a0 * true.a0 / sim.a0)
-    return MotorFit(motor=dataclasses.replace(motor_from_model(g, fit.motor, fit.inertia_kg_m2), coulomb_friction_n_m=friction_n_m),
-                    model=g, inertia_kg_m2=fit.inertia_kg_m2, rms_residual_rad_s=fit.rms_residual_rad_s)
-
-
-def simulate_encoder(axis: str, profile_name: str, duration_s: float, seed: int, motor: plant.MotorParams,
-                     mount: plant.MountParams) -> tuple[np.ndarray, np.ndarray]:
-    """The twin's encoder angle on a profile, as ``python -m twin.run`` would log it at 1 kHz (no IMU).
-
-    Returns
-    -------
-    time_s, encoder_rad : np.ndarray
-    """
-    t, enc, _ = simulate_trace(axis, profile_name, duration_s, seed, motor, mount)
-    return t, enc
-
-
-def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, motor: plant.MotorParams,
-                   mount: plant.MountParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The twin's encoder angle and command on a profile, as ``python -m twin.run`` would log them at 1 kHz.
-
-    Returns
-    -------
-    time_s, encoder_rad, command : np.ndarray
-    """
-    from twin.controller import SequenceController, load_controller
-    from twin.encoder import Encoder, load_encoder
-    from twin.run import build_profile
-
-    prof = build_profile(profile_name, axis, duration_s, seed)
-    controller = load_controller(None, None, command_limit=plant.command_limit(motor))
-    # The encoder's stream of twin.run (the first of the seed's two).
-    encoder_seed, _ = np.random.SeedSequence(seed).spawn(2)
-    trace = simulate.run_loop(plant.build_model(axis, motor, mount), SequenceController(controller, prof.angle_rad),
-                              Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
-                              initial_angle_rad=float(prof.angle_rad[0]))
-    return trace.time_s, trace.column("encoder_rad"), trace.column("command")
+# ---- friction and cogging: the torque balance of a closed-loop run ------------
+# A run logs the command mc and the encoder angle at 1 kHz. With the motor of
+# the identification fit the motor's torque follows from them (the dcmotor:
+# L di/dt = g mc - R i - K w, torque K i), and what the rotor's inertia did not
+# take, K i - J alpha, is what friction and cogging took:
+#     K i - J alpha = f sgn(w) - A sin(N q + phi)
+# (MuJoCo's frictionloss opposes the motion; the dcmotor adds A sin(N q + phi)).
+# Linear in f, A cos(phi), A sin(phi): a least-squares fit, continuous in the
+# data, with no simulation in it, no threshold and no clock to align. Every
+# signal and regressor goes through the same zero-phase low-pass, so the
+# balance holds term by term after it.
+# assumption: 20 Hz keeps the waves (below 2 Hz) and the cogging's line (N w =
+# 13 Hz at the regular profile's 0.3 rad/s) while it takes out the 100 Hz
+# staircase and most of the encoder's noise (0.5 mrad rms becomes 0.06 mN m rms
+# of J alpha per sample).
+TORQUE_LOWPASS_HZ = 20.0
+# Samples where the rotor sticks or turns (|w| below this, and 10 ms either
+# side) are left out: there friction is anything within +-f, not f sgn(w).
+# assumption: 0.05 rad/s is 130 encoder counts per second, far above the
+# filtered rate's noise (about 7 mrad/s at 0.5 mrad rms).
+MOVING_RATE_RAD_S = 0.05
+MOVING_GUARD_S = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
-class FrictionFit:
-    """Coulomb friction fitted to a profile run.
+class TorqueBalance:
+    """Friction and cogging read from one run's torque balance.
 
     Attributes
     ----------
     coulomb_friction_n_m : float
-        The fit.
-    rms_diff_rad : float
-        RMS encoder difference twin - hardware at the fit.
-    rms_diff_before_rad : float
-        The same with the base friction.
-    evaluations : int
-        Twin runs used.
-    cogging_amplitude_n_m, cogging_phase_rad : float or None
-        The cogging that goes with the friction (fit_friction(cogging=True)); None otherwise.
+        f.
+    cogging_amplitude_n_m, cogging_phase_rad : float
+        A and phi (phi wrapped to (-pi, pi]).
+    moving_fraction : float
+        The share of samples the fit used.
+    rms_residual_n_m : float
+        What the fit left of the balance (the filtered noise, the staircase).
     """
 
     coulomb_friction_n_m: float
-    rms_diff_rad: float
-    rms_diff_before_rad: float
-    evaluations: int
-    cogging_amplitude_n_m: float | None = None
-    cogging_phase_rad: float | None = None
+    cogging_amplitude_n_m: float
+    cogging_phase_rad: float
+    moving_fraction: float
+    rms_residual_n_m: float
 
 
-def fit_friction(profile_run: str, motor: plant.MotorParams, mount: plant.MountParams,
-                 offset_s: float = 0.0, drift_ppm: float = 0.0, cogging: bool = False) -> FrictionFit:
-    """1-D least squares of Coulomb friction on a closed-loop profile run's encoder angle.
+def torque_balance(time_s: np.ndarray, encoder_rad: np.ndarray, command: np.ndarray, motor: plant.MotorParams,
+                   inertia_kg_m2: float) -> TorqueBalance:
+    """Fit f, A and phi to a closed-loop run's logged command and encoder angle (see TORQUE_LOWPASS_HZ).
 
-    cogging: also fit the cogging at each friction tried (one step of
-    :func:`fit_cogging`'s ratio, started from the previous friction's cogging),
-    so that the friction is found with the cogging that goes with it: the two
-    both make the schedule slip, and the cogging read from the command depends
-    on the friction (1.9 to 3.7 mN m for a true 3 over 0 to 5 mN m of friction).
-    The result's cogging fields are then set.
-
-    The hardware run must be a named profile of twin.run (regular, irregular)
-    with its duration and seed in meta.json. The fit compares sample by
-    sample, so the run's clock is first put on the twin's with offset_s and
-    drift_ppm (as twin.compare reports them for this run against a twin
-    run); a 7 ms, 50 ppm clock left uncorrected moved the fit by 3 %.
+    motor: K, g, R and L (the identification fit's); its friction and cogging are not used.
 
     Raises
     ------
     InputError
-        An open-loop or unnamed profile, or no encoder angle.
+        Too few rows, uneven sampling, or too little motion to see friction.
     """
-    run, name, duration, seed = _profile_run(profile_run, "friction")
-    # On the twin's clock (twin.alignment's model).
-    t_hw = run.trace["time_s"] / (1.0 + drift_ppm * 1e-6) - offset_s
-    enc_hw = run.trace["encoder_rad"]
-    if not np.isfinite(enc_hw).any():
-        raise InputError(f"{profile_run}/trace.csv: missing column 'encoder_rad'")
-    cache: dict[float, float] = {}
-    cogging_at: dict[float, complex] = {}
-    if cogging:
-        hw_signature = cogging_signature(run.trace["time_s"], enc_hw, run.trace["command"], motor.cogging_poles)
-        warm = [complex(COGGING_REFERENCE_N_M, 0.0)]  # amplitude x exp(i phase)
-
-    def with_cogging(m: plant.MotorParams, z: complex) -> plant.MotorParams:
-        return dataclasses.replace(m, cogging_amplitude_n_m=abs(z), cogging_phase_rad=float(np.angle(z)))
-
-    def rms_diff(f: float) -> float:
-        f = float(max(f, 0.0))
-        if f not in cache:
-            m = dataclasses.replace(motor, coulomb_friction_n_m=f)
-            if cogging:
-                z = _cogging_step(run.axis, name, duration, seed, m, mount, warm[0], hw_signature)
-                warm[0] = cogging_at[f] = z
-                m = with_cogging(m, z)
-            t, enc = simulate_encoder(run.axis, name, duration, seed, m, mount)
-            d = rundata.resample(t, enc, t_hw) - enc_hw
-            d = d[np.isfinite(d)]
-            cache[f] = float(np.sqrt(np.mean(d**2))) if d.size else math.inf
-        return cache[f]
-
-    before = rms_diff(motor.coulomb_friction_n_m)
-    values = [rms_diff(f) for f in FRICTION_GRID]
-    i = int(np.argmin(values))
-    lo, hi = FRICTION_GRID[max(i - 1, 0)], FRICTION_GRID[min(i + 1, len(FRICTION_GRID) - 1)]
-    best = FRICTION_GRID[i]
-    if hi > lo:
-        res = optimize.minimize_scalar(rms_diff, bounds=(lo, hi), method="bounded", options={"xatol": 0.01 * max(best, 1e-5)})
-        if res.fun < values[i]:
-            best = float(res.x)
-    rms = rms_diff(best)
-    z = cogging_at.get(float(max(best, 0.0)))
-    return FrictionFit(coulomb_friction_n_m=float(best), rms_diff_rad=rms, rms_diff_before_rad=before,
-                       evaluations=len(cache) * (2 if cogging else 1),
-                       cogging_amplitude_n_m=None if z is None else abs(z), cogging_phase_rad=None if z is None else float(np.angle(z)))
-
-
-# Cogging. The dcmotor's cogging torque repeats cogging_poles times per turn
-# (motor.toml), so in a profile run it is a line at poles x the rate in the
-# command the controller needs: 264 x 0.04-0.3 rad/s = 2-13 Hz in the regular
-# profile, where the loop follows the disturbance closely. High-passing at 4 Hz
-# takes the waves (0.1-1 Hz) out of the command; regressing what is left on
-# sin and cos of poles x the encoder angle gives one complex number, the
-# cogging's signature. Its map to (amplitude, phase) is taken from the twin:
-# the same profile with the fitted motor and a known cogging, the ratio of the
-# two signatures scaling the known one, twice (seen on the twin: 3.0 mN m at
-# 0.70 rad read 3.07 mN m at 0.67 rad after one step from 2 mN m at 0 rad).
-COGGING_HIGHPASS_HZ = 4.0
-COGGING_REFERENCE_N_M = 0.002  # assumption: the starting reference, of the order the fits find
-COGGING_ROUNDS = 2
-# Below this many times the signature of a twin without cogging (what the
-# encoder's quantisation and the staircase leave in the regression) the
-# cogging is not seen, and left at 0.
-COGGING_DETECTION_FACTOR = 5.0
-
-
-def cogging_signature(time_s: np.ndarray, encoder_rad: np.ndarray, command: np.ndarray, poles: int) -> complex:
-    """Least-squares amplitudes of sin and cos(poles x angle) in the high-passed command, as sin + 1j cos."""
     from scipy import signal
 
     ok = np.isfinite(time_s) & np.isfinite(encoder_rad) & np.isfinite(command)
-    t, angle, mc = time_s[ok], np.unwrap(encoder_rad[ok]), command[ok]
-    if len(t) < 100:
-        raise InputError("cogging: fewer than 100 rows with an encoder angle and a command")
-    fs = 1.0 / float(np.median(np.diff(t)))
-    sos = signal.butter(2, COGGING_HIGHPASS_HZ, "highpass", fs=fs, output="sos")
-    x = np.column_stack([signal.sosfiltfilt(sos, np.sin(poles * angle)), signal.sosfiltfilt(sos, np.cos(poles * angle))])
-    c, *_ = np.linalg.lstsq(x, signal.sosfiltfilt(sos, mc), rcond=None)
-    return complex(c[0], c[1])
+    t, q_raw, mc = time_s[ok], np.unwrap(encoder_rad[ok]), command[ok]
+    if len(t) < 1000:
+        raise InputError("friction: fewer than 1000 rows with an encoder angle and a command")
+    dt = float(np.median(np.diff(t)))
+    if not np.allclose(np.diff(t), dt, rtol=1e-3, atol=1e-9):
+        raise InputError("friction: the trace's rows are not evenly spaced in time")
+    sos = signal.butter(4, TORQUE_LOWPASS_HZ, fs=1.0 / dt, output="sos")
+
+    def lp(x):
+        return signal.sosfiltfilt(sos, x)
+
+    q, u = lp(q_raw), lp(mc)
+    w = np.gradient(q, dt)
+    alpha = np.gradient(w, dt)
+    r, k, g = motor.resistance_ohm, motor.torque_constant_n_m_a, motor.driver_gain_v_per_unit
+    decay = math.exp(-dt * r / motor.inductance_h)  # the current's first-order lag L / R, exact for held inputs
+    current = signal.lfilter([1.0 - decay], [1.0, -decay], (g * u - k * w) / r)
+    y = k * current - inertia_kg_m2 * alpha
+    n = motor.cogging_poles
+    x = np.column_stack([lp(np.sign(w)), -lp(np.sin(n * q)), -lp(np.cos(n * q))])
+    guard = max(1, int(round(MOVING_GUARD_S / dt)))
+    still = np.convolve((np.abs(w) < MOVING_RATE_RAD_S).astype(float), np.ones(2 * guard + 1), "same") > 0
+    use = ~still
+    use[: 4 * guard] = use[-4 * guard:] = False  # the filters' edges
+    if use.sum() < 500:
+        raise InputError(f"friction: the run moves faster than {MOVING_RATE_RAD_S} rad/s in only {int(use.sum())} "
+                         "rows; a closed-loop wave profile is needed")
+    coef, *_ = np.linalg.lstsq(x[use], y[use], rcond=None)
+    f, a_cos, a_sin = (float(c) for c in coef)
+    resid = y[use] - x[use] @ coef
+    return TorqueBalance(coulomb_friction_n_m=f, cogging_amplitude_n_m=math.hypot(a_cos, a_sin),
+                         cogging_phase_rad=math.atan2(a_sin, a_cos), moving_fraction=float(use.mean()),
+                         rms_residual_n_m=float(np.sqrt(np.mean(resid**2))))
+
+
+def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, motor: plant.MotorParams,
+                   mount: plant.MountParams, encoder_seed: np.random.SeedSequence | None = None) -> dict[str, np.ndarray]:
+    """The twin's run of a named profile as ``python -m twin.run`` logs it at 1 kHz (no IMU).
+
+    encoder_seed: the encoder noise's stream; None for twin.run's own (the
+    first of SeedSequence(seed)'s two), another for the same profile with other noise.
+
+    Returns
+    -------
+    dict
+        time_s, encoder_rad, rate_rad_s, command.
+    """
+    from twin.chirp import chirp_command
+    from twin.controller import SequenceController, load_controller
+    from twin.encoder import Encoder, load_encoder
+    from twin.run import CONTROL_RATE_HZ, build_profile
+
+    prof = build_profile(profile_name, axis, duration_s, seed)
+    controller = load_controller(None, None, command_limit=plant.command_limit(motor))
+    if profile_name == "chirp":  # open loop, as twin.run plays it
+        t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
+        driver = simulate.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller.command_limit)
+    else:
+        driver = SequenceController(controller, prof.angle_rad)
+    if encoder_seed is None:
+        encoder_seed, _ = np.random.SeedSequence(seed).spawn(2)
+    trace = simulate.run_loop(plant.build_model(axis, motor, mount), driver,
+                              Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
+                              initial_angle_rad=float(prof.angle_rad[0]))
+    return {"time_s": trace.time_s, "encoder_rad": trace.column("encoder_rad"),
+            "rate_rad_s": trace.column("rate_rad_s"), "command": trace.column("command")}
+
+
+# ---- the rig's fit, its bias taken out and its uncertainty -----------------------
+# The identification fit is biased by the friction it does not model (seen: with
+# 2 mN m, L 6 % and g 3.5 % low), and the torque balance by the 1 kHz log (the
+# command is logged on the cycles where the PI's gains change, not averaged
+# over the 10 cycles between rows: seen 3.6 % low). Both biases are read off
+# the twin: REPLICAS twin runs of the same two experiments with the fitted
+# parameters, other encoder noise, fitted the same way. Their mean against the
+# parameters they were run with gives each parameter's bias (taken out as a
+# ratio, the phase as a difference); their spread is the fit's scatter on a rig
+# like this one, which sets the reported uncertainty.
+REPLICAS = 8
+# The bias depends on where the twin is run (a friction 20 % low gives the
+# identification fit's bias at that friction): a second round, run at the
+# first round's corrected parameters, reads it where the rig is. Seen: one
+# round left K 1.0 % high, 3 standard deviations.
+BIAS_ROUNDS = 2
+# The reported uncertainty is expanded: COVERAGE_K standard deviations (about 95 %).
+COVERAGE_K = 2.0
+RIG_KEYS = ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit", "coulomb_friction_n_m",
+            "cogging_amplitude_n_m", "cogging_phase_rad")
 
 
 @dataclasses.dataclass(frozen=True)
-class CoggingFit:
-    """Cogging amplitude and phase fitted to a profile run (0 when below detection).
+class RigFit:
+    """The motor, friction and cogging fitted to an identification run and a profile run.
 
     Attributes
     ----------
-    amplitude_n_m, phase_rad : float
-        The fit (motor.toml's cogging_amplitude_n_m, cogging_phase_rad).
-    signature : float
-        |signature| of the hardware run.
-    floor : float
-        |signature| of the twin without cogging (the detection floor).
-    detected : bool
-        signature > COGGING_DETECTION_FACTOR x floor.
-    evaluations : int
-        Twin runs used.
+    motor : plant.MotorParams
+        The base parameters with RIG_KEYS replaced (only the motor's three
+        without a profile run).
+    uncertainty : dict
+        Expanded uncertainty (COVERAGE_K standard deviations) of each fitted
+        key, in its own unit.
+    first_pass : dict
+        The fits before their bias was taken out.
+    bias : dict
+        What the replicas showed: fitted / true (a ratio; for the phase, the
+        difference in rad).
+    model : identify.SecondOrderModel or None
+        The identification run's G(s) fit (before the bias correction).
+    inertia_kg_m2 : float
+        J used (from the MuJoCo model).
+    replicas : int
     """
 
-    amplitude_n_m: float
-    phase_rad: float
-    signature: float
-    floor: float
-    detected: bool
-    evaluations: int
+    motor: plant.MotorParams
+    uncertainty: dict
+    first_pass: dict
+    bias: dict
+    model: identify.SecondOrderModel
+    inertia_kg_m2: float
+    replicas: int
 
 
-def fit_cogging(profile_run: str, motor: plant.MotorParams, mount: plant.MountParams) -> CoggingFit:
-    """Cogging amplitude and phase from a closed-loop regular/irregular run's command and encoder (see COGGING_*).
+def _identification(trace: dict[str, np.ndarray], velocity: str) -> identify.SecondOrderModel:
+    return identify.fit_second_order(identify.trace_from_arrays(
+        trace["time_s"], trace["command"], trace.get("rate_rad_s"), trace.get("encoder_rad"), velocity=velocity)).model
 
-    motor: the fitted motor (friction included); its cogging is replaced.
+
+def _first_pass(ident: dict[str, np.ndarray] | None, velocity: str, profile: dict[str, np.ndarray] | None,
+                base: plant.MotorParams, inertia_kg_m2: float) -> dict[str, float]:
+    """The RIG_KEYS values one pair of runs gives: G(s) mapped to the motor (the base motor's
+    without an identification run), then the torque balance with that motor."""
+    motor, out = base, {}
+    if ident is not None:
+        motor = motor_from_model(_identification(ident, velocity), base, inertia_kg_m2)
+        out = {k: getattr(motor, k) for k in RIG_KEYS[:3]}
+    if profile is not None:
+        tb = torque_balance(profile["time_s"], profile["encoder_rad"], profile["command"], motor, inertia_kg_m2)
+        out.update(coulomb_friction_n_m=tb.coulomb_friction_n_m, cogging_amplitude_n_m=tb.cogging_amplitude_n_m,
+                   cogging_phase_rad=tb.cogging_phase_rad)
+    return out
+
+
+def _wrap(angle_rad: float) -> float:
+    return float(math.remainder(angle_rad, 2.0 * math.pi))
+
+
+def _debias(first: dict[str, float], fits: list[dict[str, float]], at: plant.MotorParams,
+            replicas: int) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+    """The first pass with the replicas' bias taken out; the expanded uncertainty; the bias."""
+    fitted, uncertainty, bias = {}, {}, {}
+    for key in first:
+        values = np.array([f[key] for f in fits])
+        if key == "cogging_phase_rad":
+            spread = np.array([_wrap(v - at.cogging_phase_rad) for v in values])
+            bias[key] = float(np.mean(spread))
+            fitted[key] = _wrap(first[key] - bias[key])
+            uncertainty[key] = COVERAGE_K * float(np.std(spread, ddof=1)) * math.sqrt(1.0 + 1.0 / replicas)
+            continue
+        truth = getattr(at, key)
+        bias[key] = float(np.mean(values)) / truth if truth != 0.0 else 1.0
+        fitted[key] = first[key] / bias[key]
+        # The hardware's fit scatters as a replica's does; the bias, a mean of replicas, by 1/sqrt(replicas) of it.
+        uncertainty[key] = COVERAGE_K * float(np.std(values, ddof=1)) / abs(bias[key]) * math.sqrt(1.0 + 1.0 / replicas)
+    if fitted.get("cogging_amplitude_n_m", 0.0) < 0.0:
+        fitted["cogging_amplitude_n_m"] = 0.0
+    return fitted, uncertainty, bias
+
+
+def fit_rig(ident_run: str | None, profile_run: str | None, base: plant.MotorParams, mount: plant.MountParams,
+            replicas: int = REPLICAS, progress=None) -> RigFit:
+    """Fit the motor (identification run) and its friction and cogging (profile run), with uncertainties.
+
+    ident_run: an open-loop chirp or closed-loop sweep run (:func:`fit_motor`),
+    or None to keep the base motor's L, K and g; profile_run: a closed-loop
+    regular or irregular run, or None to fit the motor alone. Each must name
+    its profile, duration and seed in meta.json, so that the twin can repeat
+    it. progress: called with a line per replica.
 
     Raises
     ------
     InputError
-        An open-loop or unnamed profile, or no encoder angle or command.
+        Runs of the wrong kind, neither run, or replicas < 2.
     """
-    run, name, duration, seed = _profile_run(profile_run, "cogging")
-    hw = cogging_signature(run.trace["time_s"], run.trace["encoder_rad"], run.trace["command"], motor.cogging_poles)
-    # The twin without cogging: what the regression finds when there is none (the detection floor).
-    none = dataclasses.replace(motor, cogging_amplitude_n_m=0.0, cogging_phase_rad=0.0)
-    floor = abs(cogging_signature(*simulate_trace(run.axis, name, duration, seed, none, mount), motor.cogging_poles))
-    if not abs(hw) > COGGING_DETECTION_FACTOR * floor:
-        return CoggingFit(0.0, 0.0, abs(hw), floor, False, 1)
-    z = complex(COGGING_REFERENCE_N_M, 0.0)  # amplitude x exp(i phase)
-    for _ in range(COGGING_ROUNDS):
-        z = _cogging_step(run.axis, name, duration, seed, motor, mount, z, hw)
-    return CoggingFit(abs(z), float(np.angle(z)), abs(hw), floor, True, 1 + COGGING_ROUNDS)
-
-
-def _cogging_step(axis: str, name: str, duration_s: float, seed: int, motor: plant.MotorParams, mount: plant.MountParams,
-                  z: complex, hw_signature: complex) -> complex:
-    """One ratio step: the cogging z (amplitude x exp(i phase)) scaled by the hardware's signature over the twin's at z."""
-    m = dataclasses.replace(motor, cogging_amplitude_n_m=abs(z), cogging_phase_rad=float(np.angle(z)))
-    return z * hw_signature / cogging_signature(*simulate_trace(axis, name, duration_s, seed, m, mount), motor.cogging_poles)
+    if replicas < 2:
+        raise InputError(f"the rig fit needs at least 2 replicas for its uncertainty, got {replicas}")
+    if ident_run is None and profile_run is None:
+        raise InputError("the rig fit needs an identification run, a profile run or both")
+    ident, velocity, experiments = None, "auto", []
+    if ident_run is not None:
+        irun = rundata.read_run(ident_run)
+        kind = identification_kind(irun)
+        velocity = "encoder" if identify.load_trace(irun.path).velocity_source == "encoder_rad" else "rate"
+        ident = {k: irun.trace[k] for k in ("time_s", "command", "encoder_rad", "rate_rad_s")}
+        experiments.append((irun.axis, kind, float(irun.meta.get("duration_s") or irun.trace["time_s"][-1]),
+                            int(irun.meta.get("seed") or 0)))
+    prof = None
+    if profile_run is not None:
+        prun, name, p_duration, p_seed = _profile_run(profile_run, "friction")
+        prof = {k: prun.trace[k] for k in ("time_s", "encoder_rad", "command")}
+        experiments.append((prun.axis, name, p_duration, p_seed))
+    axis = experiments[0][0]
+    inertia = plant.hinge_inertia_kg_m2(plant.build_model(axis, base, mount))
+    first = _first_pass(ident, velocity, prof, base, inertia)
+    fitted = dict(first)
+    for round_ in range(BIAS_ROUNDS):
+        # The twin with the parameters found so far, run `replicas` times with other encoder noise.
+        at = dataclasses.replace(base, **fitted)
+        fits = []
+        for r in range(replicas):
+            streams = np.random.SeedSequence([experiments[0][3], 7919, round_, r]).spawn(2)  # 7919: apart from twin.run's
+            sims = [simulate_trace(a, n, d, s, at, mount, stream) for (a, n, d, s), stream in zip(experiments, streams)]
+            sim_ident = sims[0] if ident is not None else None
+            sim_prof = sims[-1] if prof is not None else None
+            fits.append(_first_pass(sim_ident, velocity, sim_prof, base, inertia))
+            if progress:
+                progress(f"bias round {round_ + 1}/{BIAS_ROUNDS}, replica {r + 1}/{replicas}")
+        fitted, uncertainty, bias = _debias(first, fits, at, replicas)
+    model = _identification(ident, velocity) if ident is not None else None
+    return RigFit(motor=dataclasses.replace(base, **fitted), uncertainty=uncertainty, first_pass=first, bias=bias,
+                  model=model, inertia_kg_m2=inertia, replicas=replicas)
 
 
 def _profile_run(path: str, what: str) -> tuple[rundata.RunData, str, float, int]:

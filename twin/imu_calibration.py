@@ -90,8 +90,11 @@ SWEEP_RAMP_S = 0.5
 PROFILE_SAMPLE_S = 0.02  # the CSV's rows; twin.run resamples it to the 10 ms table by a cubic spline
 
 # ---- segment detection ----------------------------------------------------------
-# The encoder's rate over a 0.1 s window: the AS5048A's 0.38 mrad count
-# (twin/encoder.py) gives at most ~4 mrad/s of quantisation on it.
+# The encoder's rate: the least-squares slope over a 0.1 s window. Its noise
+# for N samples over T s of readings with rms noise s is s sqrt(12 / N) / T:
+# at 1 kHz, 1.9 mrad/s for the AS5048A's 0.5 mrad (encoder.toml) and 3.8 mrad/s
+# at its 1.047 mrad datasheet bound. A difference of the window's end readings
+# would have sqrt(2) s / T, 7-15 mrad/s, too close to HOLD_RATE_RAD_S.
 RATE_WINDOW_S = 0.1
 # Static: |rate| below 0.02 rad/s (5 counts per second, above the quantisation).
 HOLD_RATE_RAD_S = 0.02
@@ -201,6 +204,25 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
+def window_slope(t: np.ndarray, q: np.ndarray, window_s: float) -> np.ndarray:
+    """Least-squares slope of q(t) over +-window_s / 2 about each sample, on the
+    samples' own times (NaN where the window holds fewer than two times)."""
+    lo = np.searchsorted(t, t - window_s / 2)
+    hi = np.searchsorted(t, t + window_s / 2, side="right")  # exclusive
+    tc, qc = t - t[0], q - q[0]  # centred for the running sums' precision
+
+    def window_sum(x):
+        c = np.concatenate(([0.0], np.cumsum(x)))
+        return c[hi] - c[lo]
+
+    n = (hi - lo).astype(float)
+    st, sq = window_sum(tc), window_sum(qc)
+    sxx = window_sum(tc * tc) - st * st / n
+    sxy = window_sum(tc * qc) - st * sq / n
+    ok = (n >= 2) & (sxx > 1e-12 * window_s**2 * n)
+    return np.where(ok, sxy / np.where(ok, sxx, 1.0), np.nan)
+
+
 def find_segments(time_s: np.ndarray, encoder_rad: np.ndarray) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
     """The holds and the constant-rate sweeps of a run, from its encoder angle.
 
@@ -220,11 +242,7 @@ def find_segments(time_s: np.ndarray, encoder_rad: np.ndarray) -> tuple[list[tup
     t, q = t[ok], np.unwrap(q[ok])
     if len(t) < 3:
         return [], []
-    # Rate over +-RATE_WINDOW_S / 2 on the trace's own times.
-    lo = np.searchsorted(t, t - RATE_WINDOW_S / 2)
-    hi = np.minimum(np.searchsorted(t, t + RATE_WINDOW_S / 2, side="right") - 1, len(t) - 1)
-    span = t[hi] - t[lo]
-    rate = np.where(span > 0, (q[hi] - q[lo]) / np.where(span > 0, span, 1.0), np.nan)
+    rate = window_slope(t, q, RATE_WINDOW_S)
     holds = []
     for a, b in _runs(np.abs(rate) < HOLD_RATE_RAD_S):
         s, e = t[a] + HOLD_SETTLE_S, t[b - 1] - HOLD_END_MARGIN_S

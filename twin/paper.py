@@ -8,12 +8,10 @@ twin's). DIR/README.md indexes them.
 
 The 50 "repeated experiments" of Table III differ, on the twin, only in the
 seed of the encoder's noise: the profile (and, for irregular waves, its
-phases) is the same in all 50, as it was on the rig. Encoder noise: 0.3 mrad
-rms by default, an assumption inside the AS5048A datasheet's 1.05 mrad (0.06
-deg) rms bound. (It was chosen when, with the port's |error| line 17 and the
-55 -> 30 deg gain table, it brought one run's irregular pitch MAE to 0.0036
-rad, near the paper's 0.0038; the shipped controller is far less sensitive
-to it, 0.0026. docs/fidelity.md reads the difference as the rig's friction.)
+phases) is the same in all 50, as it was on the rig. The rig is the shipped
+one: motor.toml's Coulomb friction (fitted to Table III's pitch rows by
+`python -m twin.table3_fit`), its cogging and encoder.toml's noise (both
+assumptions, docs/fidelity.md); `--encoder-noise-rad` sets another noise.
 """
 
 from __future__ import annotations
@@ -34,6 +32,7 @@ import numpy as np
 
 from twin import csvio, metrics, tuning
 from twin.cli import atomic_file, run_main
+from twin.encoder import load_encoder
 from twin.errors import InputError
 from twin.params import default_path
 
@@ -45,7 +44,6 @@ PAPER_TABLE_III = {
     ("irregular", "roll"): {"mae_rad": 0.0037, "maxe_rad": 0.0118, "rmse_rad": 0.0043},
 }
 PROFILES = [("regular", "pitch"), ("regular", "roll"), ("irregular", "pitch"), ("irregular", "roll")]
-DEFAULT_ENCODER_NOISE_RAD = 3.0e-4  # assumption, see the module docstring
 PAPER_BANDWIDTH_HZ = 100.0  # section V: "The bandwidth is around 100 Hz" (Fig. 9)
 
 
@@ -67,10 +65,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="folder for the figures, tables and runs")
     parser.add_argument("--runs", type=int, default=50, help="ensemble size per profile (paper: 50)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--encoder-noise-rad", type=float, default=DEFAULT_ENCODER_NOISE_RAD, help="encoder noise rms for the ensemble (default 3e-4)")
+    parser.add_argument("--encoder-noise-rad", type=float, default=None,
+                        help="encoder noise rms for the ensemble (default: encoder.toml's)")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.workers < 1:
         raise InputError("--runs and --workers must be at least 1")
+    if args.encoder_noise_rad is None:
+        args.encoder_noise_rad = load_encoder().noise_rms_rad
     if not (args.encoder_noise_rad >= 0 and np.isfinite(args.encoder_noise_rad)):
         raise InputError(f"--encoder-noise-rad must be a non-negative number, got {args.encoder_noise_rad}")
     from twin import plots, profile

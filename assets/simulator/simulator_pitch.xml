@@ -21,12 +21,12 @@
 
   <default>
     <default class="simulator">
-      <!-- Friction and damping are 0 until fitted to hardware (motor.toml).
+      <!-- Friction as motor.toml (Table III fit), damping 0 (eq. 16 leaves no room).
            solreffriction: the dry-friction constraint as stiff as MuJoCo allows
            (time constant 2 steps). With 0.01 N m of friction and half that
            torque applied, the default 0.02 s lets the rotor creep at 50 mrad/s,
            this at 0.6 mrad/s. -->
-      <joint axis="0 1 0" damping="0" frictionloss="0" armature="0" solreffriction="0.0002 1"/>
+      <joint axis="0 1 0" damping="0" frictionloss="0.0005" armature="0" solreffriction="0.0002 1"/>
       <!-- Nothing on the rig touches anything: no contacts, so no contact cost. -->
       <geom contype="0" conaffinity="0" group="2"/>
       <site group="3"/>
@@ -113,7 +113,7 @@
     <!-- ctrl is the terminal voltage (L6234 duty x supply); ctrlrange = +-supply_v.
          R from the datasheet; K, L from eq. (16) (README, "Motor"). -->
     <dcmotor name="motor" joint="rotor" resistance="12.6" motorconst="0.463012436" inductance="0.0218584809 0"
-      cogging="0 264 0" ctrlrange="-12 12"/>
+      cogging="0.0005 264 0" ctrlrange="-12 12"/>
   </actuator>
 
   <sensor>
