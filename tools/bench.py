@@ -9,8 +9,11 @@ controller, (b) a whole twin.run of the regular 20 s profile with the IMU and
 the run folder. (c) batch generation, --batch-runs dataset runs against
 mujoco.batch of the same models (tools/bench_dataset.py; 0 skips it). --hour
 adds (d): the peak memory (max RSS) of a 1-hour regular run in its own
-process (streamed to disk; about 2.5 minutes). Not a test: the machines are
-noisy, so compare ratios measured in one run.
+process (streamed to disk; about 2.5 minutes). (e) whole processes as a user
+starts them, paired and alternated (--pairs, median): a bare Python loop of
+200,000 mj_step calls over a one-hinge dcmotor model against
+`python -m twin.run --profile regular`. Not a test: the machines are noisy,
+so compare ratios measured in one run.
 """
 
 from __future__ import annotations
@@ -35,6 +38,24 @@ from twin.encoder import Encoder, load_encoder  # noqa: E402
 
 CYCLES = 200_100  # a 20 s profile: 2001 table points of 100 cycles
 
+# (e)'s yardstick: the cheapest MuJoCo process a user could write for the same 20 s at 10 kHz.
+BARE_PROCESS = """
+import mujoco
+m = mujoco.MjModel.from_xml_string('''<mujoco><option timestep="0.0001"/><worldbody><body>
+  <joint name="j" type="hinge" axis="0 1 0"/><geom type="cylinder" size="0.03 0.01" mass="0.1"/>
+</body></worldbody><actuator><dcmotor joint="j" motorconst="0.5" resistance="5"/></actuator></mujoco>''')
+d = mujoco.MjData(m)
+for _ in range(200000):
+    d.ctrl[0] = -0.1 * d.qpos[0]
+    mujoco.mj_step(m, d)
+"""
+
+
+def timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
 
 def best(fn, repeat):
     times = []
@@ -50,6 +71,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--batch-runs", type=int, default=40, help="dataset runs for (c), on 2 workers (0: skip)")
     parser.add_argument("--hour", action="store_true", help="also measure the peak memory of a 1-hour run (d)")
+    parser.add_argument("--pairs", type=int, default=5, help="paired whole-process runs for (e) (0: skip)")
     args = parser.parse_args(argv)
     motor = plant.load_motor()
     model = plant.build_model("pitch", motor)
@@ -120,6 +142,18 @@ def main(argv=None) -> int:
 
         print(f"-- (c) batch generation: {args.batch_runs} dataset runs against mujoco.batch")
         bench_dataset.report(bench_dataset.measure(args.batch_runs, 2, 256, None), args.batch_runs, 2, 256)
+    if args.pairs > 0:
+        print(f"-- (e) whole processes, {args.pairs} pairs: bare mj_step loop (one-hinge dcmotor) | "
+              "python -m twin.run --profile regular | ratio")
+        ratios = []
+        for _ in range(args.pairs):
+            t_bare = timed(lambda: subprocess.run([sys.executable, "-c", BARE_PROCESS], check=True, capture_output=True))
+            t_twin = timed(lambda: subprocess.run([sys.executable, "-m", "twin.run", "--profile", "regular", "--quiet",
+                                                   "--out", str(tmp / "pair")], check=True, capture_output=True,
+                                                  cwd=Path(__file__).resolve().parent.parent))
+            ratios.append(t_twin / t_bare)
+            print(f"   {t_bare:6.2f} s | {t_twin:6.2f} s | {ratios[-1]:.2f}")
+        print(f"   median ratio {float(np.median(ratios)):.2f}")
     if args.hour:
         # A fresh process that reports its own max RSS (ru_maxrss, KiB on Linux), imports included.
         code = ("import resource, sys; from twin import run; "

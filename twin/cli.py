@@ -11,6 +11,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -51,9 +52,13 @@ def atomic_file(path: str | Path, mode: str = "w") -> Iterator:
         raise
 
 
+_UMASK_LOCK = threading.Lock()  # os.umask only reads by writing: files written side by side must not interleave
+
+
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
+    with _UMASK_LOCK:
+        mask = os.umask(0)
+        os.umask(mask)
     return mask
 
 

@@ -38,12 +38,18 @@ def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu.ImuParams, t_b
     (run_dir / IMU_DIR).mkdir(parents=True, exist_ok=True)
     (run_dir / GROUNDTRUTH_DIR).mkdir(parents=True, exist_ok=True)
     ts = samples.timestamps_ns()
-    _write(run_dir / IMU_DIR / "data.csv", imu.EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
-    _write(run_dir / IMU_DIR / "raw.csv", imu.RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
-    with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
-        f.write(imu.sensor_yaml(params, t_bs))
-    gt = [ts, *pose["p_RS_R"].T, *pose["q_RS"].T, *pose["v_RS_R"].T, *samples.gyro_bias_rad_s.T, *samples.accel_bias_m_s2.T]
-    _write(run_dir / GROUNDTRUTH_DIR / "data.csv", GROUNDTRUTH_HEADER, gt)
+
+    def sensor() -> None:
+        _write(run_dir / IMU_DIR / "data.csv", imu.EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
+        _write(run_dir / IMU_DIR / "raw.csv", imu.RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
+        with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
+            f.write(imu.sensor_yaml(params, t_bs))
+
+    def ground_truth() -> None:  # the largest file: on a thread of its own
+        gt = [ts, *pose["p_RS_R"].T, *pose["q_RS"].T, *pose["v_RS_R"].T, *samples.gyro_bias_rad_s.T, *samples.accel_bias_m_s2.T]
+        _write(run_dir / GROUNDTRUTH_DIR / "data.csv", GROUNDTRUTH_HEADER, gt)
+
+    csvio.write_side_by_side([sensor, ground_truth])
 
 
 def saturation_counts(samples: imu.ImuSamples) -> dict[str, int]:

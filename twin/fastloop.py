@@ -6,7 +6,8 @@ The shared library is compiled on first use with the system C compiler
 and the flags so that an edited source is rebuilt. No MuJoCo header is
 needed: the library receives the address of ``mj_step`` in the libmujoco the
 Python bindings loaded, and raw pointers to the model, the data and the
-arrays inside the data.
+arrays inside the data. build() compiles the IMU's filters (twin/_iir.c,
+loaded by twin/iir.py) the same way.
 """
 
 from __future__ import annotations
@@ -87,19 +88,19 @@ def _compiler() -> str:
     )
 
 
-def build() -> Path:
-    """The compiled library's path, compiling it first if the cache lacks it."""
+def build(source: Path = SOURCE) -> Path:
+    """The compiled library of a C source of twin's (the loop by default), compiling it first if the cache lacks it."""
     try:
-        return _build()
+        return _build(source)
     except OSError as exc:  # no source installed, an unwritable cache folder, ...
         raise FastLoopUnavailable(f"cannot build the fast loop ({exc}); set TWIN_CACHE_DIR to a writable folder") from exc
 
 
-def _build() -> Path:
-    src = SOURCE.read_bytes()
+def _build(source: Path) -> Path:
+    src = source.read_bytes()
     cc = _compiler()
     tag = hashlib.sha256(src + " ".join([cc] + CFLAGS).encode()).hexdigest()[:16]
-    out = _cache_dir() / f"_fastloop-{tag}.so"
+    out = _cache_dir() / f"{source.stem}-{tag}.so"
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -107,9 +108,9 @@ def _build() -> Path:
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
     os.close(fd)
     try:
-        proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True)
+        proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(source), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
-            raise FastLoopUnavailable(f"compiling {SOURCE} with {cc} failed:\n{proc.stderr.strip()}")
+            raise FastLoopUnavailable(f"compiling {source} with {cc} failed:\n{proc.stderr.strip()}")
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):

@@ -14,7 +14,8 @@ The chain, per sensor (gyroscope and accelerometer), follows the chip:
    staircase's harmonics at and above the ODR (which alias) where a single
    pole would pass most of them. A hardware sweep can replace it. The filter
    starts in steady state on the first input, as on a chip that was running
-   before the log.
+   before the log. Its coefficients are closed-form and it runs compiled
+   (twin/iir.py): scipy.signal's bits, without scipy.signal's import.
 2. **Sampling** on the sensor's own clock: sample k is taken at loop time
    ``t_k = clock_offset_s + k / (odr_hz * (1 + clock_drift_ppm * 1e-6))`` for
    every integer k (positive drift: the sensor runs fast), the first sample
@@ -59,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-
+from twin import iir
 from twin.errors import InputError
 from twin.params import build, default_path, read_toml
 
@@ -427,9 +428,12 @@ def lowpass_sos(cutoff_hz: float, rate_hz: float) -> np.ndarray:
     """
     if not 0 < cutoff_hz < rate_hz / 2:
         raise ValueError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {rate_hz / 2}) Hz for input at {rate_hz} Hz")
-    from scipy import signal  # here, not at the top: it costs 0.8 s to import
-
-    return signal.butter(LOWPASS_ORDER, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+    # H(s) = 1 / (s^2 + sqrt(2) s + 1) with s = (1 - 1/z) / (k (1 + 1/z)), k = tan(pi fc / fs):
+    # the bilinear transform pre-warped so that the -3 dB point lands on fc.
+    k = math.tan(math.pi * cutoff_hz / rate_hz)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    return np.array([[b0, 2.0 * b0, b0, 1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm]])
 
 
 def lowpass_response(f_hz: np.ndarray | float, cutoff_hz: float, rate_hz: float) -> np.ndarray:
@@ -464,11 +468,9 @@ class _LowPass:
         self.zi = None
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        from scipy import signal
-
         if self.zi is None:  # steady state on the first input: no start-up transient
-            self.zi = signal.sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
-        y, self.zi = signal.sosfilt(self.sos, x, axis=0, zi=self.zi)
+            self.zi = iir.steady_state(self.sos)[None, :, :] * x[0][:, None, None]
+        y, self.zi = iir.sosfilt(self.sos, x, self.zi)
         return y
 
 
@@ -524,25 +526,6 @@ def _mat3(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """a (3, 3) times the columns of x (3, M), written out so that every sample's
     result is bit-identical whatever M (a BLAS call may not be)."""
     return np.stack([a[i, 0] * x[0] + a[i, 1] * x[1] + a[i, 2] * x[2] for i in range(3)])
-
-
-def _first_order(phi: np.ndarray, first: np.ndarray, innovations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States b_0 = first, b_{k+1} = phi b_k + e_k for the M samples of a chunk.
-
-    innovations is (C, M), one row per channel. Returns the (C, M) states and
-    the state for the next chunk's first sample. The recursion runs in
-    lfilter's own order of operations, so chunking does not change a bit.
-    """
-    from scipy import signal
-
-    c, m = innovations.shape
-    out = np.empty_like(innovations)
-    nxt = np.empty(c)
-    for i in range(c):
-        x = np.concatenate(([first[i]], innovations[i, : m - 1]))
-        out[i] = signal.lfilter([1.0], [1.0, -phi[i]], x)
-        nxt[i] = innovations[i, m - 1] + phi[i] * out[i, m - 1]
-    return out, nxt
 
 
 def misalignment_matrix(entries) -> np.ndarray:
@@ -755,8 +738,8 @@ class Max21100:
         if self._stochastic and m:
             # One stream per noise channel, so that chunking does not change
             # which draw goes where, and a channel that is off draws nothing.
-            gm, self._gm_state = _first_order(self._gm_phi, self._gm_state, self._draw(6, m, self._gm_step))
-            rw, self._rw_state = _first_order(np.ones(6), self._rw_state, self._draw(12, m, self._rw_step))
+            gm, self._gm_state = iir.first_order(self._gm_phi, self._gm_state, self._draw(6, m, self._gm_step))
+            rw, self._rw_state = iir.first_order(np.ones(6), self._rw_state, self._draw(12, m, self._rw_step))
             bias += gm
             bias += rw
             x += bias

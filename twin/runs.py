@@ -92,13 +92,18 @@ def git_revision() -> str | None:
 
 
 def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[str, np.ndarray], trace_columns: dict[str, np.ndarray], extra_writers=()) -> Path:
-    """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU)."""
+    """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU).
+
+    The CSV files are written side by side (csvio.write_side_by_side); each
+    writer owns its own files, so the bytes do not depend on the order.
+    """
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        csvio.write_columns(tmp / "profile.csv", profile_columns)
-        csvio.write_columns(tmp / "trace.csv", trace_columns)
-        for write in extra_writers:
-            write(tmp)
+        csvio.write_side_by_side([
+            lambda: (csvio.write_columns(tmp / "profile.csv", profile_columns),
+                     csvio.write_columns(tmp / "trace.csv", trace_columns)),
+            *(functools.partial(write, tmp) for write in extra_writers),
+        ])
         csvio.write_json(tmp / "meta.json", meta)
     return out_dir
 

@@ -17,8 +17,12 @@
 <mujoco model="simulator_roll">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- 10 kHz: one mj_step per control cycle of the sequence controller. -->
-  <option timestep="0.0001"/>
+  <!-- 10 kHz: one mj_step per control cycle of the sequence controller.
+       Contacts off: no geom of the rig collides (contype 0 below), so collision
+       detection only costs time (0.2 us of a 3.9 us step) and changes nothing. -->
+  <option timestep="0.0001">
+    <flag contact="disable"/>
+  </option>
 
   <default>
     <default class="simulator">
