@@ -32,34 +32,57 @@ def tree_bytes(root):
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}
 
 
-def build(out, cfg, runs, workers):
-    return dataset.main(["--runs", str(runs), "--out", str(out), "--workers", str(workers), "--config", str(cfg)])
+def build(out, cfg, runs, workers, *extra):
+    return dataset.main(["--runs", str(runs), "--out", str(out), "--workers", str(workers), "--config", str(cfg), *extra])
 
 
-def test_one_or_two_workers_give_the_same_bytes(tmp_path):
+def parquet_bytes(root):
+    return {k: v for k, v in tree_bytes(root).items() if k.endswith(".parquet")}
+
+
+def csv_cells(path):
+    """A header-line CSV's names and cells as floats, empty cells NaN, by Python's own parser (the independent reader)."""
+    header, *lines = Path(path).read_text().splitlines()
+    return header.split(","), np.array([[float(c) if c else np.nan for c in line.split(",")] for line in lines])
+
+
+def test_one_or_two_workers_give_the_same_bytes_and_the_parquet_rows_are_the_csv_files(tmp_path):
+    import pyarrow.parquet as pq
+
     cfg = config(tmp_path, duration_s="1.5")
     assert build(tmp_path / "a", cfg, 4, 1) == 0
     assert build(tmp_path / "b", cfg, 4, 2) == 0
     a, b = tree_bytes(tmp_path / "a"), tree_bytes(tmp_path / "b")
     assert a.keys() == b.keys() and a == b
+    # Without --csv a run folder holds its meta.json and sensor.yaml; the rows are in Parquet.
+    assert sorted(k for k in a if k.startswith("runs/run_0000/")) == ["runs/run_0000/mav0/imu0/sensor.yaml", "runs/run_0000/meta.json"]
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert [r["index"] for r in manifest["runs"]] == [0, 1, 2, 3]
     assert {r["split"] for r in manifest["runs"]} <= {"train", "validation", "test"}
     seeds = [r["seed"] for r in manifest["runs"]]
     assert len(set(seeds)) == 4  # every run its own seed
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(tmp_path / "a" / "imu")
-    assert table.num_rows == sum(len((tmp_path / "a" / r["folder"] / "mav0/imu0/data.csv").read_text().splitlines()) - 1 for r in manifest["runs"])
-    # The Parquet rows are mav0's CSV files, value for value (numpy's parser as the independent reader).
+    # With --csv: the same Parquet files, and the CSV files of python -m twin.run beside them.
+    assert build(tmp_path / "c", cfg, 4, 2, "--csv") == 0
+    assert parquet_bytes(tmp_path / "c") == parquet_bytes(tmp_path / "a")
+    c = tmp_path / "c"
+    table = pq.read_table(c / "imu")
+    assert table.num_rows == sum(len((c / r["folder"] / "mav0/imu0/data.csv").read_text().splitlines()) - 1 for r in manifest["runs"])
+    # Every Parquet row is the CSV files' row, value for value.
     for r in manifest["runs"]:
-        rows = pq.read_table(tmp_path / "a" / r["imu"]).to_pydict()
-        d = np.loadtxt(tmp_path / "a" / r["folder"] / "mav0/imu0/data.csv", delimiter=",", comments="#")
-        g = np.loadtxt(tmp_path / "a" / r["folder"] / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#")
-        assert rows["timestamp_ns"] == d[:, 0].astype(np.int64).tolist()
+        rows = pq.read_table(c / r["imu"]).to_pydict()
+        d = np.loadtxt(c / r["folder"] / "mav0/imu0/data.csv", delimiter=",", comments="#")
+        g = np.loadtxt(c / r["folder"] / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#")
+        raw = np.loadtxt(c / r["folder"] / "mav0/imu0/raw.csv", delimiter=",", comments="#", dtype=np.int64)
+        assert rows["timestamp_ns"] == d[:, 0].astype(np.int64).tolist() == raw[:, 0].tolist()
         np.testing.assert_array_equal(np.column_stack([rows[n] for n in dataset.IMU_COLUMNS]), d[:, 1:])
         np.testing.assert_array_equal(np.column_stack([rows[n] for n in dataset.GROUNDTRUTH_COLUMNS]), g[:, 1:])
+        np.testing.assert_array_equal(np.column_stack([rows[n] for n in dataset.RAW_COLUMNS]), raw[:, 1:])
         assert set(rows["run"]) == {r["index"]} and set(rows["axis"]) == {r["axis"]} and set(rows["wave"]) == {r["wave"]}
+        for kind, name in (("trace", "trace.csv"), ("profile", "profile.csv")):
+            header, cells = csv_cells(c / r["folder"] / name)
+            rows = pq.read_table(c / r[kind]).to_pydict()
+            assert list(rows)[3:] == header
+            np.testing.assert_array_equal(np.column_stack([rows[n] for n in header]), cells)  # NaN where a cell is empty
     # Read as one table, the split folders give a split column that matches the manifest.
     split_of = {r["index"]: r["split"] for r in manifest["runs"]}
     whole = table.to_pydict()
@@ -164,23 +187,31 @@ def test_split(tmp_path_factory):
         cfg = config(root, name=f"{wave}.toml", wave=f'["{wave}"]', duration_s="10.0")
         text = cfg.read_text().replace("train = 0.7", "train = 0.0").replace("validation = 0.15", "validation = 0.0").replace("test = 0.15", "test = 1.0")
         cfg.write_text(text)
-        assert build(root / wave, cfg, 3, 2) == 0
+        # One dataset with its CSV files, one without: the filters read either.
+        assert build(root / wave, cfg, 3, 2, *(["--csv"] if wave == "regular" else [])) == 0
         out[wave] = root / wave
     return out
 
 
-def test_true_angle_matches_the_rotor_angle(test_split):
-    for folder in sorted((test_split["irregular"] / "runs").iterdir()):
-        r = load_run(folder)
+def manifest_runs(root):
+    return [(root / r["folder"], root / r["imu"], root / r["trace"]) for r in json.loads((root / "manifest.json").read_text())["runs"]]
+
+
+@pytest.mark.parametrize("wave", ["regular", "irregular"])
+def test_true_angle_matches_the_rotor_angle(test_split, wave):
+    import pyarrow.parquet as pq
+
+    for folder, imu_parquet, trace_parquet in manifest_runs(test_split[wave]):
+        r = load_run(folder, imu_parquet)
         t_s = r["gt"][:, 0] * 1e-9
-        trace = np.loadtxt(folder / "trace.csv", delimiter=",", skiprows=1, usecols=(0, 5))
+        trace = pq.read_table(trace_parquet, columns=["time_s", "angle_rad"]).to_pydict()
         truth = filters.true_angle_rad(r["gt"][:, 4:8], r["meta"]["axis"])
-        np.testing.assert_allclose(truth, np.interp(t_s, trace[:, 0], trace[:, 1]), atol=2e-3)
+        np.testing.assert_allclose(truth, np.interp(t_s, trace["time_s"], trace["angle_rad"]), atol=2e-3)
 
 
 @pytest.mark.parametrize("wave", ["regular", "irregular"])
 def test_kalman_beats_gyro_and_accel_alone(test_split, wave):
-    results = [evaluate_run(f, seed=i) for i, f in enumerate(sorted((test_split[wave] / "runs").iterdir()))]
+    results = [evaluate_run(f, seed=i, imu_parquet=p) for i, (f, p, _) in enumerate(manifest_runs(test_split[wave]))]
     rms = {name: np.sqrt(np.mean([r[name]["rms_rad"] ** 2 for r in results])) for name in filters.ESTIMATORS}
     assert rms["kalman"] < rms["gyro_only"] and rms["kalman"] < rms["accel_only"], rms
 
@@ -258,21 +289,41 @@ def test_unknown_executor(tmp_path, capsys):
 
 
 def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits(tmp_path, capsys):
-    """A run whose Parquet file was lost gets it back from its CSVs, byte for byte; more runs re-split the old ones."""
+    """A run whose Parquet files were lost gets them back from its CSVs, byte for byte; more runs re-split the old ones."""
     cfg = config(tmp_path, duration_s="1.0")
     out = tmp_path / "d"
-    assert build(out, cfg, 3, 1) == 0
+    assert build(out, cfg, 3, 1, "--csv") == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    first = out / manifest["runs"][0]["imu"]
-    original = first.read_bytes()
-    first.unlink()
-    assert build(out, cfg, 3, 1) == 0  # nothing to simulate; the file is made again from mav0/*.csv
-    assert first.read_bytes() == original
-    assert build(out, cfg, 8, 1) == 0
+    lost = [out / manifest["runs"][0][t] for t in dataset.TABLES]
+    original = [f.read_bytes() for f in lost]
+    for f in lost:
+        f.unlink()
+    assert build(out, cfg, 3, 1, "--csv") == 0
+    assert "3 runs, 3 already complete" in capsys.readouterr().out  # nothing simulated: made again from the CSV files
+    assert [f.read_bytes() for f in lost] == original
+    assert build(out, cfg, 8, 1, "--csv") == 0
     grown = json.loads((out / "manifest.json").read_text())
-    files = sorted(p.relative_to(out).as_posix() for p in (out / "imu").rglob("*.parquet"))
-    assert files == sorted(r["imu"] for r in grown["runs"])  # each run once, in its (new) split's folder
+    for table in dataset.TABLES:
+        files = sorted(p.relative_to(out).as_posix() for p in (out / table).rglob("*.parquet"))
+        assert files == sorted(r[table] for r in grown["runs"])  # each run once, in its (new) split's folder
     assert [r["split"] for r in grown["runs"]] == dataset.splits(dataset.load_config(cfg), 8)
     # Fewer runs than the folder holds is refused: the Parquet folder would still read as all of them.
-    assert run_main(dataset.main, ["--runs", "5", "--out", str(out), "--workers", "1", "--config", str(cfg)]) == 2
+    assert run_main(dataset.main, ["--runs", "5", "--out", str(out), "--workers", "1", "--config", str(cfg), "--csv"]) == 2
     assert "--runs must be at least 8" in capsys.readouterr().err
+    # The other --csv choice is refused too: the runs would differ in form.
+    before = tree_bytes(out)
+    assert run_main(dataset.main, ["--runs", "8", "--out", str(out), "--workers", "1", "--config", str(cfg)]) == 2
+    assert "was built with --csv" in capsys.readouterr().err
+    assert tree_bytes(out) == before
+
+
+def test_without_csv_a_lost_parquet_file_is_simulated_again(tmp_path, capsys):
+    cfg = config(tmp_path, duration_s="1.0")
+    out = tmp_path / "d"
+    assert build(out, cfg, 2, 1) == 0
+    whole = tree_bytes(out)
+    (out / json.loads((out / "manifest.json").read_text())["runs"][1]["trace"]).unlink()
+    capsys.readouterr()
+    assert build(out, cfg, 2, 1) == 0
+    assert "2 runs, 1 already complete; building 1" in capsys.readouterr().out
+    assert tree_bytes(out) == whole

@@ -9,7 +9,8 @@ Prints, from one process on one machine:
   run's drawn motor, friction included, through Batch.set_models) -- the
   same physics, so that the ratio measures only what the twin adds;
 - twin.dataset building --runs runs of the configuration's length on
-  --workers processes (run folders, Parquet files and manifest written);
+  --workers processes (run folders, Parquet files and manifest written),
+  then again with --csv (each run's CSV files as well);
 - the ratios dataset / batch per simulation-step.
 
 Not a test: compare figures from one run on one machine.
@@ -73,18 +74,20 @@ def measure(runs: int, workers: int, nsim: int, config: str | None, out_root: st
     fig = {}
     fig["batch_nominal_us"], fig["batch_nominal_cpu_us"] = batch_us_per_step([plant.build_model("pitch")] * nsim, workers)
     fig["batch_same_models_us"], fig["batch_same_models_cpu_us"] = batch_us_per_step(dataset_models(cfg, nsim), workers)
-    out = Path(tempfile.mkdtemp(dir=out_root)) / "ds"
-    argv = ["--runs", str(runs), "--out", str(out), "--workers", str(workers)] + (["--config", config] if config else [])
-    t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        dataset.main(argv)  # its worker processes have ended (and been reaped) when it returns
-    fig["dataset_wall_s"] = time.perf_counter() - t0
-    fig["dataset_cpu_s"] = time.process_time() - c0 + _children_cpu_s() - k0
-    shutil.rmtree(out.parent, ignore_errors=True)
     fig["simulated_s"] = sum(dataset.draw_run(cfg, i)["duration_s"] for i in range(runs))
     steps = fig["simulated_s"] * 10000
-    fig["dataset_us"] = fig["dataset_wall_s"] / steps * 1e6
-    fig["dataset_cpu_us"] = fig["dataset_cpu_s"] / steps * 1e6
+    for key, extra in (("dataset", []), ("dataset_csv", ["--csv"])):
+        out = Path(tempfile.mkdtemp(dir=out_root)) / "ds"
+        argv = ["--runs", str(runs), "--out", str(out), "--workers", str(workers), *extra] + (["--config", config] if config else [])
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            dataset.main(argv)  # its worker processes have ended (and been reaped) when it returns
+        fig[f"{key}_wall_s"] = time.perf_counter() - t0
+        fig[f"{key}_cpu_s"] = time.process_time() - c0 + _children_cpu_s() - k0
+        fig[f"{key}_mb"] = sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) / 1e6
+        shutil.rmtree(out.parent, ignore_errors=True)
+        fig[f"{key}_us"] = fig[f"{key}_wall_s"] / steps * 1e6
+        fig[f"{key}_cpu_us"] = fig[f"{key}_cpu_s"] / steps * 1e6
     return fig
 
 
@@ -95,12 +98,15 @@ def report(fig: dict[str, float], runs: int, workers: int, nsim: int) -> None:
           f"  (nsim={nsim}, {workers} threads)")
     print(f"{'mujoco.batch, the dataset runs models, trivial controller':58s} {fig['batch_same_models_us']:6.2f}  "
           f"{fig['batch_same_models_cpu_us']:6.2f}")
-    print(f"{'twin.dataset, %d runs, %d workers' % (runs, workers):58s} {fig['dataset_us']:6.2f}  {fig['dataset_cpu_us']:6.2f}"
-          f"  ({fig['dataset_wall_s']:.1f} s wall, {fig['simulated_s'] / fig['dataset_wall_s']:.1f} simulated s per wall s)")
-    for kind, key in (("wall", ""), ("CPU", "_cpu")):
-        print(f"ratio (c), {kind}: dataset / batch of the same models = "
-              f"{fig[f'dataset{key}_us'] / fig[f'batch_same_models{key}_us']:.2f}"
-              f"   dataset / batch of the nominal model = {fig[f'dataset{key}_us'] / fig[f'batch_nominal{key}_us']:.2f}")
+    for name, d in (("", "dataset"), (" --csv", "dataset_csv")):
+        print(f"{'twin.dataset%s, %d runs, %d workers' % (name, runs, workers):58s} {fig[d + '_us']:6.2f}  {fig[d + '_cpu_us']:6.2f}"
+              f"  ({fig[d + '_wall_s']:.1f} s wall, {fig['simulated_s'] / fig[d + '_wall_s']:.1f} simulated s per wall s, "
+              f"{fig[d + '_mb']:.0f} MB written)")
+    for name, d in (("", "dataset"), (" --csv", "dataset_csv")):
+        for kind, key in (("wall", ""), ("CPU", "_cpu")):
+            print(f"ratio (c){name}, {kind}: dataset / batch of the same models = "
+                  f"{fig[f'{d}{key}_us'] / fig[f'batch_same_models{key}_us']:.2f}"
+                  f"   dataset / batch of the nominal model = {fig[f'{d}{key}_us'] / fig[f'batch_nominal{key}_us']:.2f}")
 
 
 def main(argv=None) -> int:

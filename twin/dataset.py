@@ -1,19 +1,32 @@
 """`python -m twin.dataset`: many twin runs for Kalman / particle filter work, with splits.
 
-    python -m twin.dataset --runs 200 --out data/ [--workers 2] [--config FILE]
+    python -m twin.dataset --runs 200 --out data/ [--workers 2] [--config FILE] [--csv]
 
 DIR/
   dataset.json           the configuration and seed (a rerun must match it)
-  runs/run_0000/ ...     one run folder each (EuRoC layout under mav0/)
+  runs/run_0000/         one run folder each: meta.json and mav0/imu0/sensor.yaml;
+                         with --csv also the CSV files of python -m twin.run
   manifest.json          every run's seed, drawn parameters, split, Table III metrics,
                          schedule slip and whether its rig still followed the profile
   imu/split=SPLIT/run_0000.parquet
-                         each run's IMU samples with ground truth, one row per sample
+                         each run's IMU samples (SI and register counts) with ground
+                         truth, one row per sample: mav0's three CSV files
+  trace/split=SPLIT/run_0000.parquet
+                         the loop's trace rows (trace.csv)
+  profile/split=SPLIT/run_0000.parquet
+                         the 10 ms motion table (profile.csv)
+
+The Parquet files hold every number the CSV files would: formatting 14 MB of
+CSV per 20 s run is skipped unless --csv asks for it (runs longer than
+twin.run's streaming threshold write CSV anyway; their Parquet files are
+made from it).
 
 Each run's draws and seed come from SeedSequence([dataset seed, index]), so
 the dataset is byte-identical whatever the number of workers, and a rerun
 skips the runs already complete (run folders and Parquet files are renamed
-into place only when complete, so a killed build leaves none half-written).
+into place only when complete, so a killed build leaves none half-written; a
+run whose Parquet files are missing is made again from its CSV files, or
+simulated again without them).
 
 A rig "follows" its profile when MAXE < 0.012 rad (the paper's bound, Table
 III), the schedule slips by less than 20 ms and the profile finished
@@ -206,48 +219,86 @@ def run_outcome(root: Path, index: int) -> dict[str, Any]:
 
 
 IMU_DIR = "imu"
-# The columns of each run's Parquet file, after run, wave, axis and timestamp_ns.
+TABLES = ("imu", "trace", "profile")  # one Hive-partitioned Parquet folder each
+# The columns of each run's Parquet files, after run, wave and axis.
 IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+RAW_COLUMNS = ("raw_gyro_x", "raw_gyro_y", "raw_gyro_z", "raw_accel_x", "raw_accel_y", "raw_accel_z")
 GROUNDTRUTH_COLUMNS = ("p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z",
                        "b_w_x", "b_w_y", "b_w_z", "b_a_x", "b_a_y", "b_a_z")  # fmt: skip
+IMU_CSV = "mav0/imu0/data.csv"
+RAW_CSV = "mav0/imu0/raw.csv"
+GROUNDTRUTH_CSV = "mav0/state_groundtruth_estimate0/data.csv"
 
 
-def piece_path(root: Path, index: int, split: str) -> Path:
-    return root / IMU_DIR / f"split={split}" / f"run_{index:04d}.parquet"
+def piece_path(root: Path, index: int, split: str, table: str = IMU_DIR) -> Path:
+    return root / table / f"split={split}" / f"run_{index:04d}.parquet"
 
 
-def find_piece(root: Path, index: int) -> Path | None:
-    """The run's Parquet file in whichever split folder it is, or None."""
+def find_piece(root: Path, index: int, table: str = IMU_DIR) -> Path | None:
+    """The run's Parquet file of a table in whichever split folder it is, or None."""
     for split in SPLITS:
-        p = piece_path(root, index, split)
+        p = piece_path(root, index, split, table)
         if p.exists():
             return p
     return None
 
 
-def imu_table(run: dict[str, Any], timestamp_ns: np.ndarray, imu_cols: np.ndarray, gt_cols: np.ndarray):
-    """One run's rows: IMU samples (N x 6) and ground truth (N x 16) as mav0's data.csv files hold them."""
+def has_csv(root: Path, index: int) -> bool:
+    folder = run_folder(root, index)
+    return all((folder / f).exists() for f in ("trace.csv", "profile.csv", IMU_CSV, RAW_CSV, GROUNDTRUTH_CSV))
+
+
+def complete(root: Path, index: int) -> bool:
+    """The run needs no simulation: its meta.json is there, and its Parquet files or the CSV files they come from."""
+    if not (run_folder(root, index) / "meta.json").exists():
+        return False
+    return all(find_piece(root, index, t) is not None for t in TABLES) or has_csv(root, index)
+
+
+def check_csv_choice(root: Path, csv: bool) -> None:
+    """Refuse to grow or resume a dataset with the other --csv choice: its runs would differ in form."""
+    marker = root / "dataset.json"
+    if marker.exists():
+        old = json.loads(marker.read_text()).get("csv", True)  # datasets from before --csv have their CSV files
+        if old != csv:
+            raise InputError(f"{root}: was built {'with' if old else 'without'} --csv; give the same choice (or choose a new folder)")
+
+
+def _labelled(run: dict[str, Any], columns: dict[str, np.ndarray]):
+    """A run's rows as a pyarrow table: run, wave and axis first, then the columns as given."""
     import pyarrow as pa
 
-    from twin.filters import true_angle_rad
-
-    n = len(timestamp_ns)
+    n = len(next(iter(columns.values())))
 
     def label(value: str):  # a constant string column, dictionary-encoded (as Parquet stores it anyway)
         return pa.DictionaryArray.from_arrays(np.zeros(n, dtype=np.int8), pa.array([value]))
 
-    cols = {"run": np.full(n, run["index"], dtype=np.int32), "wave": label(run["wave"]), "axis": label(run["axis"]),
-            "timestamp_ns": np.asarray(timestamp_ns, dtype=np.int64)}
-    cols.update({name: imu_cols[:, j] for j, name in enumerate(IMU_COLUMNS)})
-    cols.update({name: gt_cols[:, j] for j, name in enumerate(GROUNDTRUTH_COLUMNS)})
-    cols["angle_rad"] = true_angle_rad(gt_cols[:, 3:7], run["axis"])
+    cols = {"run": np.full(n, run["index"], dtype=np.int32), "wave": label(run["wave"]), "axis": label(run["axis"])}
+    cols.update(columns)
     return pa.table(cols)
 
 
-def write_piece(root: Path, run: dict[str, Any], table) -> Path:
+def imu_table(run: dict[str, Any], timestamp_ns: np.ndarray, imu_cols: np.ndarray, gt_cols: np.ndarray, raw: np.ndarray):
+    """One run's IMU rows: samples (N x 6), ground truth (N x 16) and counts (N x 6) as mav0's CSV files hold them."""
+    from twin.filters import true_angle_rad
+
+    cols = {"timestamp_ns": np.asarray(timestamp_ns, dtype=np.int64)}
+    cols.update({name: imu_cols[:, j] for j, name in enumerate(IMU_COLUMNS)})
+    cols.update({name: gt_cols[:, j] for j, name in enumerate(GROUNDTRUTH_COLUMNS)})
+    cols["angle_rad"] = true_angle_rad(gt_cols[:, 3:7], run["axis"])
+    cols.update({name: np.asarray(raw[:, j], dtype=np.int16) for j, name in enumerate(RAW_COLUMNS)})
+    return _labelled(run, cols)
+
+
+def rows_table(run: dict[str, Any], columns: dict[str, np.ndarray]):
+    """One run's trace or profile rows, every column float64 (NaN where the CSV cell is empty)."""
+    return _labelled(run, {name: np.asarray(c, dtype=np.float64) for name, c in columns.items()})
+
+
+def write_piece(root: Path, run: dict[str, Any], table, kind: str = IMU_DIR) -> Path:
     import pyarrow.parquet as pq
 
-    path = piece_path(root, run["index"], run["split"])
+    path = piece_path(root, run["index"], run["split"], kind)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, "wb") as f:
         # Dictionary encoding only where it pays (the labels): tried on unique floats it costs 3x the write.
@@ -255,16 +306,29 @@ def write_piece(root: Path, run: dict[str, Any], table) -> Path:
     return path
 
 
-def piece_from_folder(root: Path, run: dict[str, Any]) -> Path:
-    """The run's Parquet file from its run folder's CSV files (a run whose worker was stopped before writing it)."""
+def _float_columns(path: Path) -> dict[str, np.ndarray]:
+    """A CSV's columns by header name as float64, empty cells NaN (trace.csv, profile.csv)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = path.read_text().split("\n", 1)[0].strip().split(",")
+    table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names}))
+    return {n: table.column(n).to_numpy() for n in names}
+
+
+def pieces_from_folder(root: Path, run: dict[str, Any]) -> None:
+    """The run's Parquet files from its run folder's CSV files (a streamed run, or one whose worker stopped before writing them)."""
     folder = run_folder(root, run["index"])
-    d = np.loadtxt(folder / "mav0/imu0/data.csv", delimiter=",", comments="#", ndmin=2)
-    g = np.loadtxt(folder / "mav0/state_groundtruth_estimate0/data.csv", delimiter=",", comments="#", ndmin=2)
-    return write_piece(root, run, imu_table(run, d[:, 0].astype(np.int64), d[:, 1:], g[:, 1:]))
+    d = np.loadtxt(folder / IMU_CSV, delimiter=",", comments="#", ndmin=2)
+    g = np.loadtxt(folder / GROUNDTRUTH_CSV, delimiter=",", comments="#", ndmin=2)
+    raw = np.loadtxt(folder / RAW_CSV, delimiter=",", comments="#", ndmin=2, dtype=np.int64)
+    write_piece(root, run, imu_table(run, d[:, 0].astype(np.int64), d[:, 1:], g[:, 1:], raw[:, 1:]))
+    write_piece(root, run, rows_table(run, _float_columns(folder / "trace.csv")), "trace")
+    write_piece(root, run, rows_table(run, _float_columns(folder / "profile.csv")), "profile")
 
 
-def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
-    """Make one run folder and its Parquet file (in a worker process). Returns the run with its wall time."""
+def build_run(root: str, run: dict[str, Any], csv: bool = False) -> dict[str, Any]:
+    """Make one run folder and its Parquet files (in a worker process). Returns the run with its wall time."""
     from twin import run as twin_run
 
     root_p = Path(root)
@@ -274,13 +338,16 @@ def build_run(root: str, run: dict[str, Any]) -> dict[str, Any]:
                 "--seed", str(run["seed"]), "--out", str(run_folder(root_p, run["index"])), "--quiet"]  # fmt: skip
         argv += parameter_files(run, Path(tmp))
         with contextlib.redirect_stdout(io.StringIO()):
-            result = twin_run.run(argv)
+            result = twin_run.run(argv, csv=csv)
     s, pose = result.imu_samples, result.pose
-    if s is None:  # a streamed (long) run keeps no samples in memory
-        piece_from_folder(root_p, run)
-    else:  # the very arrays mav0's data.csv files were written from
+    if s is None:  # a streamed (long) run keeps no rows in memory; it wrote its CSV files
+        pieces_from_folder(root_p, run)
+    else:  # the very arrays the CSV files are (or would be) written from
         gt = np.column_stack([pose["p_RS_R"], pose["q_RS"], pose["v_RS_R"], s.gyro_bias_rad_s, s.accel_bias_m_s2])
-        write_piece(root_p, run, imu_table(run, s.timestamps_ns(), np.column_stack([s.gyro_rad_s, s.accel_m_s2]), gt))
+        imu_cols = np.column_stack([s.gyro_rad_s, s.accel_m_s2])
+        write_piece(root_p, run, imu_table(run, s.timestamps_ns(), imu_cols, gt, s.raw))
+        write_piece(root_p, run, rows_table(run, result.trace_columns), "trace")
+        write_piece(root_p, run, rows_table(run, result.profile_columns), "profile")
     return {**run, "wall_s": time.perf_counter() - t0}
 
 
@@ -327,7 +394,7 @@ def connect_ray(address: str | None):
     return ray
 
 
-def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]]):
+def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]], csv: bool = False):
     """Build the runs, yielding each as it completes: local process workers, or Ray tasks.
 
     With executor "ray", connect_ray has joined the cluster already. Each run
@@ -338,7 +405,7 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]])
         if not todo:
             return
         with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
-            futures = [pool.submit(build_run, str(root), r) for r in todo]
+            futures = [pool.submit(build_run, str(root), r, csv) for r in todo]
             for fut in as_completed(futures):
                 yield fut.result()
         return
@@ -346,7 +413,7 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]])
 
     try:
         task = ray.remote(build_run)
-        pending = [task.remote(str(root.resolve()), r) for r in todo]
+        pending = [task.remote(str(root.resolve()), r, csv) for r in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
@@ -355,15 +422,16 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]])
 
 
 def place_pieces(root: Path, runs: list[dict[str, Any]]) -> Path:
-    """Every run's Parquet file present and in its split's folder (a dataset grown by --runs changes the splits)."""
+    """Every run's Parquet files present and in its split's folders (a dataset grown by --runs changes the splits)."""
     for run in runs:
-        p = find_piece(root, run["index"])
-        want = piece_path(root, run["index"], run["split"])
-        if p is None:
-            piece_from_folder(root, run)
-        elif p != want:
-            want.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(p, want)
+        if any(find_piece(root, run["index"], t) is None for t in TABLES):
+            pieces_from_folder(root, run)  # complete() promised the CSV files
+        for table in TABLES:
+            p = find_piece(root, run["index"], table)
+            want = piece_path(root, run["index"], run["split"], table)
+            if p != want:
+                want.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(p, want)
     return root / IMU_DIR
 
 
@@ -374,7 +442,7 @@ def check_root(root: Path, cfg: dict[str, Any]) -> None:
         old = json.loads(marker.read_text())
         if old.get("config") != cfg:
             raise InputError(f"{root}: holds another dataset (its dataset.json has another configuration or seed)")
-    elif root.exists() and any(p.name not in ("runs", IMU_DIR) and not p.name.startswith(".") for p in root.iterdir()):
+    elif root.exists() and any(p.name not in ("runs", *TABLES) and not p.name.startswith(".") for p in root.iterdir()):
         raise InputError(f"{root}: not empty and not a dataset; choose a new folder")
 
 
@@ -386,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", default=None, help="configuration TOML (default assets/params/dataset.toml)")
     parser.add_argument("--executor", default="local", help="local (process workers, default) or ray")
     parser.add_argument("--address", default=None, help="with --executor ray: the cluster's address (HOST:PORT); default: start a local one")
+    parser.add_argument("--csv", action="store_true", help="also write each run's CSV files (as python -m twin.run does) beside its Parquet rows")
     args = parser.parse_args(argv)
     if args.executor not in ("local", "ray"):
         raise InputError(f"unknown executor '{args.executor}': use local or ray")
@@ -396,29 +465,35 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_config(args.config)
     root = Path(args.out)
     check_root(root, cfg)
+    check_csv_choice(root, args.csv)
     if args.executor == "ray":
         connect_ray(args.address)
     (root / "runs").mkdir(parents=True, exist_ok=True)
     with atomic_file(root / "dataset.json") as f:
-        json.dump({"config": cfg}, f, indent=2)
+        json.dump({"config": cfg, "csv": args.csv}, f, indent=2)
     built = [int(p.name[4:]) for p in (root / "runs").glob("run_[0-9]*") if (p / "meta.json").exists()]
     if built and max(built) >= args.runs:
         # imu/ reads as one table: runs left out of the manifest would still be in it.
         raise InputError(f"{root}: holds runs up to run_{max(built):04d}; --runs must be at least {max(built) + 1} (or choose a new folder)")
     split_of = splits(cfg, args.runs)
     runs = [{**draw_run(cfg, i), "split": split_of[i]} for i in range(args.runs)]
-    todo = [r for r in runs if not (run_folder(root, r["index"]) / "meta.json").exists()]
+    todo = [r for r in runs if not complete(root, r["index"])]
     for stale in (root / "runs").glob(".run_*"):  # a killed build's partial folders
         shutil.rmtree(stale, ignore_errors=True)
-    for stale in (root / IMU_DIR).glob("*/.*.tmp"):  # and partial Parquet files
-        stale.unlink()
+    for table in TABLES:  # and partial Parquet files
+        for stale in (root / table).glob("*/.*.tmp"):
+            stale.unlink()
     for stale in root.glob(".params.*"):  # and the parameter files of the runs it was making
         shutil.rmtree(stale, ignore_errors=True)
+    for r in todo:  # and the Parquet files of a run it had not finished (made again below, in the run's split)
+        for table in TABLES:
+            while (stale := find_piece(root, r["index"], table)) is not None:
+                stale.unlink()
     print(f"{args.runs} runs, {len(runs) - len(todo)} already complete; building {len(todo)} with {args.workers} worker(s)")
     t0 = time.perf_counter()
     done_sim_s = 0.0
     tty = sys.stderr.isatty()
-    for k, r in enumerate(execute(args.executor, args.workers, root, todo), 1):
+    for k, r in enumerate(execute(args.executor, args.workers, root, todo, args.csv), 1):
         done_sim_s += r["duration_s"]
         wall = time.perf_counter() - t0
         left = wall / k * (len(todo) - k)
@@ -433,14 +508,15 @@ def main(argv: list[str] | None = None) -> int:
     manifest = {
         "config": cfg,
         "runs": [{**r, "folder": str(run_folder(Path("."), r["index"])),
-                  "imu": str(piece_path(Path("."), r["index"], r["split"])), **run_outcome(root, r["index"])} for r in runs],
+                  **{table: str(piece_path(Path("."), r["index"], r["split"], table)) for table in TABLES},
+                  **run_outcome(root, r["index"])} for r in runs],
     }
     with atomic_file(root / "manifest.json") as f:
         json.dump(manifest, f, indent=2)
     wall = time.perf_counter() - t0
     total = sum(r["duration_s"] for r in todo)
     lost = sum(not r["follows"] for r in manifest["runs"])
-    print(f"wrote {root}/manifest.json and {parquet}/ ({total:.0f} simulated s in {wall:.1f} s: {total / max(wall, 1e-9):.1f}x real time); "
+    print(f"wrote {root}/manifest.json and {parquet}/, trace/, profile/ ({total:.0f} simulated s in {wall:.1f} s: {total / max(wall, 1e-9):.1f}x real time); "
           f"{lost} of {len(runs)} runs' rigs stopped following the profile (MAXE >= 0.012 rad or slip >= 20 ms: \"follows\": false)")
     return 0
 

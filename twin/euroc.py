@@ -33,9 +33,14 @@ def _write(path: Path, header: str, columns: list[np.ndarray]) -> None:
         f.write(body)
 
 
-def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu.ImuParams, t_bs: np.ndarray, pose: dict[str, np.ndarray]) -> None:
-    """Write the four IMU files under run_dir (a folder being filled, see twin.runs)."""
+def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu.ImuParams, t_bs: np.ndarray, pose: dict[str, np.ndarray],
+              csv: bool = True) -> None:
+    """Write the four IMU files under run_dir (a folder being filled, see twin.runs); csv=False: sensor.yaml alone."""
     (run_dir / IMU_DIR).mkdir(parents=True, exist_ok=True)
+    if not csv:
+        with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
+            f.write(imu.sensor_yaml(params, t_bs))
+        return
     (run_dir / GROUNDTRUTH_DIR).mkdir(parents=True, exist_ok=True)
     ts = samples.timestamps_ns()
 

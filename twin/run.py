@@ -73,7 +73,7 @@ def synthesise_imu(trace: simulate.Trace, params: imu.ImuParams, rng: np.random.
     return imu.ImuSamples.concatenate(chunks), model
 
 
-def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool):
+def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool, csv: bool = True):
     """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files, the samples, the pose)."""
     samples, imu_model = synthesise_imu(trace, params, rng)
     frame = groundtruth.hinge_frame(model)
@@ -91,7 +91,7 @@ def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.ran
         "drawn_errors": imu_model.drawn_errors(),
         "saturation": euroc.saturation_counts(samples),
     }
-    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose), samples, pose
+    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose, csv), samples, pose
 
 
 def parse_args(argv):
@@ -153,18 +153,21 @@ def run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params
 
 @dataclasses.dataclass
 class RunResult:
-    """What :func:`run` wrote, with the IMU's samples and pose as written (None when streamed or --no-imu)."""
+    """What :func:`run` wrote, with the IMU's samples and pose as written (None when streamed or --no-imu),
+    and the columns of trace.csv and profile.csv (None when streamed), whether or not they were written."""
 
     out: Path
     trace: simulate.Trace
     meta: dict
     imu_samples: imu.ImuSamples | None
     pose: dict | None
+    trace_columns: dict | None = None
+    profile_columns: dict | None = None
 
 
 def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast, imu_params, imu_seed, mount,
-                      encoder_params, controller_params):
-    """The run with every 10 kHz row kept in memory, written at the end. Returns (trace, meta, samples, pose)."""
+                      encoder_params, controller_params, csv=True):
+    """The run with every 10 kHz row kept in memory, written at the end. Returns (trace, meta, samples, pose, trace columns)."""
     trace = simulate.run_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=float(prof.angle_rad[0]), progress=show,
                               fast=fast)
     if show and sys.stderr.isatty():
@@ -178,7 +181,7 @@ def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_ever
         tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
     imu_meta, extra_writers, samples, pose = None, [], None, None
     if not args.no_imu:
-        imu_meta, write_imu, samples, pose = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu)
+        imu_meta, write_imu, samples, pose = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed), args.ideal_imu, csv)
         extra_writers.append(write_imu)
     meta = run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
     trace_cols = {
@@ -191,8 +194,8 @@ def _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_ever
         "rate_rad_s": trace.column("rate_rad_s"),
         "command": trace.column("command"),
     }
-    runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers)
-    return trace, meta, samples, pose
+    runs.write_run(out, meta, prof.columns(), trace_cols, extra_writers=extra_writers, csv=csv)
+    return trace, meta, samples, pose, trace_cols
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -200,8 +203,13 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def run(argv: list[str] | None = None) -> RunResult:
-    """`python -m twin.run` with these arguments; returns what it wrote (twin.dataset uses the samples)."""
+def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
+    """`python -m twin.run` with these arguments; returns what it wrote (twin.dataset uses the samples).
+
+    csv=False (twin.dataset, which keeps the rows in Parquet) writes meta.json
+    and sensor.yaml only and returns the rows; a streamed run writes its CSV
+    files whatever csv says, since it keeps no rows to return.
+    """
     args = parse_args(argv)
     ship.check_axis(args.axis)
     if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
@@ -235,7 +243,7 @@ def run(argv: list[str] | None = None) -> RunResult:
     else:
         driver = SequenceController(controller_params, prof.angle_rad)
     fast = False if args.python_loop else "auto"
-    samples = pose = None
+    samples = pose = trace_cols = None
     if args.stream or prof.duration_s > stream.STREAM_ABOVE_S:
         # Long runs: each second written as it is simulated (twin/stream.py), so memory stays bounded.
         with atomic_dir(out) as tmp:
@@ -248,8 +256,8 @@ def run(argv: list[str] | None = None) -> RunResult:
         if show and sys.stderr.isatty():
             print(file=sys.stderr)
     else:
-        trace, meta, samples, pose = _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show, fast,
-                                                       imu_params, imu_seed, mount, encoder_params, controller_params)
+        trace, meta, samples, pose, trace_cols = _run_in_one_piece(args, out, prof, model, driver, encoder, motor, trace_every, show,
+                                                                   fast, imu_params, imu_seed, mount, encoder_params, controller_params, csv)
         tracking = meta["tracking"]
     print(f"wrote {out}  ({trace.cycles} cycles at 10 kHz in {trace.wall_s:.2f} s)")
     sat = {k: v for k, v in (meta["saturation"]["imu_samples"] or {}).items() if v}
@@ -261,7 +269,7 @@ def run(argv: list[str] | None = None) -> RunResult:
               + ("" if trace.finished else "; the profile did NOT finish within twice its length"))
     if recorder is not None:
         recorder.record([out])
-    return RunResult(out, trace, meta, samples, pose)
+    return RunResult(out, trace, meta, samples, pose, trace_cols, None if trace_cols is None else prof.columns())
 
 
 if __name__ == "__main__":

@@ -91,19 +91,22 @@ def git_revision() -> str | None:
         return None
 
 
-def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[str, np.ndarray], trace_columns: dict[str, np.ndarray], extra_writers=()) -> Path:
+def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[str, np.ndarray], trace_columns: dict[str, np.ndarray], extra_writers=(),
+              csv: bool = True) -> Path:
     """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU).
 
     The CSV files are written side by side (csvio.write_side_by_side); each
     writer owns its own files, so the bytes do not depend on the order.
+    csv=False leaves out profile.csv and trace.csv (a dataset keeps them in
+    Parquet instead).
     """
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        csvio.write_side_by_side([
-            lambda: (csvio.write_columns(tmp / "profile.csv", profile_columns),
-                     csvio.write_columns(tmp / "trace.csv", trace_columns)),
-            *(functools.partial(write, tmp) for write in extra_writers),
-        ])
+        jobs = [functools.partial(write, tmp) for write in extra_writers]
+        if csv:
+            jobs.insert(0, lambda: (csvio.write_columns(tmp / "profile.csv", profile_columns),
+                                    csvio.write_columns(tmp / "trace.csv", trace_columns)))
+        csvio.write_side_by_side(jobs)
         csvio.write_json(tmp / "meta.json", meta)
     return out_dir
 

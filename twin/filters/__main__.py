@@ -38,15 +38,35 @@ def read_sensor_yaml(path: Path) -> dict[str, float]:
     return out
 
 
-def load_run(folder: Path) -> dict:
+def _rows_from_parquet(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """mav0's data.csv arrays (timestamp first) from a dataset run's IMU Parquet file."""
+    import pyarrow.parquet as pq
+
+    from twin.dataset import GROUNDTRUTH_COLUMNS, IMU_COLUMNS
+
+    rows = pq.read_table(path, columns=["timestamp_ns", *IMU_COLUMNS, *GROUNDTRUTH_COLUMNS])
+    col = {n: rows.column(n).to_numpy() for n in rows.column_names}
+    ts = col["timestamp_ns"].astype(float)
+    return (np.column_stack([ts, *(col[n] for n in IMU_COLUMNS)]),
+            np.column_stack([ts, *(col[n] for n in GROUNDTRUTH_COLUMNS)]))
+
+
+def load_run(folder: Path, imu_parquet: Path | None = None) -> dict:
+    """A run's IMU samples, ground truth and noise figures: from its mav0 CSV files, or from a
+    dataset's IMU Parquet file where the run folder has none (a dataset built without --csv)."""
     meta = read_meta(folder)
     imu_csv = folder / "mav0/imu0/data.csv"
     gt_csv = folder / "mav0/state_groundtruth_estimate0/data.csv"
-    for f in (imu_csv, gt_csv):
-        if not f.exists():
-            raise InputError(f"{folder}: no {f.relative_to(folder)} (evaluation needs IMU data and ground truth)")
-    imu = np.loadtxt(imu_csv, delimiter=",", comments="#", ndmin=2)
-    gt = np.loadtxt(gt_csv, delimiter=",", comments="#", ndmin=2)
+    if imu_parquet is not None and not imu_csv.exists():
+        if not imu_parquet.exists():
+            raise InputError(f"{imu_parquet}: no such file (the dataset's IMU rows of {folder})")
+        imu, gt = _rows_from_parquet(imu_parquet)
+    else:
+        for f in (imu_csv, gt_csv):
+            if not f.exists():
+                raise InputError(f"{folder}: no {f.relative_to(folder)} (evaluation needs IMU data and ground truth)")
+        imu = np.loadtxt(imu_csv, delimiter=",", comments="#", ndmin=2)
+        gt = np.loadtxt(gt_csv, delimiter=",", comments="#", ndmin=2)
     if len(imu) < 10 or len(gt) != len(imu):
         raise InputError(f"{folder}: IMU and ground truth must have the same, at least 10, samples")
     y = read_sensor_yaml(folder / "mav0/imu0/sensor.yaml")
@@ -62,9 +82,9 @@ def load_run(folder: Path) -> dict:
     return {"meta": meta, "imu": imu, "gt": gt, "noise": noise}
 
 
-def evaluate_run(folder: Path, seed: int = 0) -> dict[str, dict[str, float]]:
+def evaluate_run(folder: Path, seed: int = 0, imu_parquet: Path | None = None) -> dict[str, dict[str, float]]:
     """RMS and max |error| [rad] of each estimator on one run."""
-    r = load_run(folder)
+    r = load_run(folder, imu_parquet)
     axis = r["meta"]["axis"]
     dt = 1.0 / r["noise"].rate_hz
     truth = filters.true_angle_rad(r["gt"][:, 4:8], axis)
@@ -72,15 +92,15 @@ def evaluate_run(folder: Path, seed: int = 0) -> dict[str, dict[str, float]]:
     return {name: {"rms_rad": float(np.sqrt(np.mean((e - truth) ** 2))), "max_rad": float(np.max(np.abs(e - truth)))} for name, e in est.items()}
 
 
-def dataset_runs(root: Path, split: str) -> list[tuple[Path, str]]:
-    """(folder, wave) of the runs to evaluate: the split of a dataset, or the one run."""
+def dataset_runs(root: Path, split: str) -> list[tuple[Path, str, Path | None]]:
+    """(folder, wave, IMU Parquet file or None) of the runs to evaluate: the split of a dataset, or the one run."""
     if (root / "meta.json").exists():
-        return [(root, read_meta(root).get("profile", "?"))]
+        return [(root, read_meta(root).get("profile", "?"), None)]
     manifest = root / "manifest.json"
     if not manifest.exists():
         raise InputError(f"{root}: neither a run folder (meta.json) nor a dataset (manifest.json)")
     runs = json.loads(manifest.read_text())["runs"]
-    chosen = [(root / r["folder"], r["wave"]) for r in runs if r["split"] == split]
+    chosen = [(root / r["folder"], r["wave"], root / r["imu"] if "imu" in r else None) for r in runs if r["split"] == split]
     if not chosen:
         raise InputError(f"{manifest}: no runs in the '{split}' split")
     return chosen
@@ -98,8 +118,8 @@ def main(argv=None) -> int:
     runs = dataset_runs(root, args.split)
     by_wave: dict[str, dict[str, list]] = {}
     t0 = time.perf_counter()
-    for i, (folder, wave) in enumerate(runs, 1):
-        res = evaluate_run(folder, seed=i)
+    for i, (folder, wave, imu_parquet) in enumerate(runs, 1):
+        res = evaluate_run(folder, seed=i, imu_parquet=imu_parquet)
         for name, m in res.items():
             by_wave.setdefault(wave, {}).setdefault(name, []).append(m)
         if sys.stderr.isatty():
