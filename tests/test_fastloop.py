@@ -142,6 +142,35 @@ def test_chunks_concatenate_to_the_one_piece_run(fast):
     assert (ctrl2.cs, ctrl2.apd, ctrl2.integral, ctrl2.done, ctrl2.slip_cycles) == (ctrl.cs, ctrl.apd, ctrl.integral, ctrl.done, ctrl.slip_cycles)
 
 
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_windowed_table_steps_as_the_whole_table(fast):
+    """A controller holding only a window of the table (streamed runs, bounded memory), slid along by
+    iter_loop before each chunk, gives the whole table's run: an entry outside the window would be
+    an IndexError in Python and another number in C."""
+    src = profile.model_source("roll", "irregular", 4.0, 3)
+    prof = src.whole()
+    model = plant.build_model("roll", MOTOR)
+    ctrl = SequenceController(PARAMS, prof.angle_rad)
+    whole = simulate.run_loop(model, ctrl, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
+                              initial_angle_rad=float(prof.angle_rad[0]))
+    asked = []
+
+    def window(cs, entries):
+        asked.append(entries)
+        return cs, src.rows(cs, entries).angle_rad
+
+    ctrl2 = SequenceController(PARAMS, src.rows(0, 3).angle_rad, n_steps=src.n_rows)
+    chunks = list(simulate.iter_loop(model, ctrl2, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
+                                     initial_angle_rad=float(prof.angle_rad[0]), chunk_cycles=2500, fast=fast, window=window))
+    assert whole.slip_cycles > 0  # the schedule waited, so steps and the clock part
+    np.testing.assert_array_equal(np.concatenate([c.trace for c in chunks]), whole.trace)
+    np.testing.assert_array_equal(np.concatenate([c.sensors for c in chunks]), whole.sensors)
+    assert (ctrl2.cs, ctrl2.apd, ctrl2.integral, ctrl2.done, ctrl2.slip_cycles) == (ctrl.cs, ctrl.apd, ctrl.integral, ctrl.done, ctrl.slip_cycles)
+    assert set(asked) == {2500 // PARAMS.step_cycles + 2} and len(asked) == len(chunks)
+    with pytest.raises(ValueError, match="cannot loop"):
+        SequenceController(PARAMS, prof.angle_rad[:5], loop=True, n_steps=src.n_rows)
+
+
 def test_unwritable_cache_is_a_clear_error(monkeypatch, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")

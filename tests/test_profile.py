@@ -125,3 +125,30 @@ def test_feasibility_bounds():
 def test_bad_duration(duration):
     with pytest.raises(InputError, match="duration"):
         profile.model_profile("pitch", "regular", duration)
+
+
+FIELDS = ("time_s", "angle_rad", "rate_rad_s", "accel_rad_s2", "heave_m", "heave_rate_m_s", "heave_accel_m_s2")
+
+
+@pytest.mark.parametrize("source", [
+    profile.model_source("pitch", "irregular", 13.57, 2),
+    profile.model_source("roll", "regular", 5.0),
+    profile.ZeroSource(profile.table_rows(3.0), {"source": "static"}),
+    profile.InMemorySource(profile.from_samples(np.linspace(0, 4, 9), np.sin(np.linspace(0, 4, 9)))),
+], ids=["irregular", "regular", "zeros", "in-memory"])
+def test_table_rows_in_any_pieces_are_the_whole_table(source):
+    """What a streamed run relies on: a row is a function of its index alone, so pieces concatenate
+    to the whole table bit for bit (and the model's whole table is model_profile's)."""
+    whole = source.whole()
+    assert len(whole.time_s) == source.n_rows and source.duration_s == pytest.approx(whole.duration_s, abs=1e-12)
+    cuts = [0, 1, 2, 300, 301, 999, source.n_rows + 5]
+    pieces = [source.rows(a, b - a) for a, b in zip(cuts, cuts[1:])]
+    for f in FIELDS:
+        if getattr(whole, f) is not None:
+            assert np.array_equal(np.concatenate([getattr(p, f) for p in pieces]), getattr(whole, f)), f
+    assert len(source.rows(source.n_rows + 10, 5).time_s) == 0
+    if isinstance(source, profile.ModelSource):
+        meta = source.meta
+        ref = profile.model_profile(meta["axis"], meta["wave"], source.duration_s, meta.get("seed", 0))
+        for f in FIELDS:
+            assert np.array_equal(getattr(ref, f), getattr(whole, f)), f

@@ -1,6 +1,6 @@
 """Benchmark: a 20 s twin run against bare MuJoCo stepping of the same model, in one process.
 
-    python tools/bench.py [--repeat 3] [--batch-runs 40] [--hour]
+    python tools/bench.py [--repeat 3] [--batch-runs 40] [--hour] [--hours 1 3 10]
 
 Prints each figure (best of --repeat) and the ratios, for the compiled loop
 (the default, twin/_fastloop.c) and for the pure-Python reference loop
@@ -8,8 +8,10 @@ Prints each figure (best of --repeat) and the ratios, for the compiled loop
 controller, (b) a whole twin.run of the regular 20 s profile with the IMU and
 the run folder. (c) batch generation, --batch-runs dataset runs against
 mujoco.batch of the same models (tools/bench_dataset.py; 0 skips it). --hour
-adds (d): the peak memory (max RSS) of a 1-hour regular run in its own
-process (streamed to disk; about 2.5 minutes). (e) whole processes as a user
+adds (d): the peak memory (max RSS) of a 1-hour irregular run with the IMU in
+its own process (streamed to disk; about 2.7 minutes, 2.1 GB of files, deleted
+after); --hours N ... measures those durations instead (10 hours: 27 minutes
+and 21 GB), to show that the peak does not grow with the duration. (e) whole processes as a user
 starts them, paired and alternated (--pairs, median): a bare Python loop of
 200,000 mj_step calls over a one-hinge dcmotor model against
 `python -m twin.run --profile regular`. Not a test: the machines are noisy,
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -71,6 +74,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--batch-runs", type=int, default=40, help="dataset runs for (c), on 2 workers (0: skip)")
     parser.add_argument("--hour", action="store_true", help="also measure the peak memory of a 1-hour run (d)")
+    parser.add_argument("--hours", type=float, nargs="+", default=None, help="(d) for these durations in hours instead")
     parser.add_argument("--pairs", type=int, default=5, help="paired whole-process runs for (e) (0: skip)")
     args = parser.parse_args(argv)
     motor = plant.load_motor()
@@ -154,16 +158,18 @@ def main(argv=None) -> int:
             ratios.append(t_twin / t_bare)
             print(f"   {t_bare:6.2f} s | {t_twin:6.2f} s | {ratios[-1]:.2f}")
         print(f"   median ratio {float(np.median(ratios)):.2f}")
-    if args.hour:
+    for hours in args.hours or ([1.0] if args.hour else []):
         # A fresh process that reports its own max RSS (ru_maxrss, KiB on Linux), imports included.
+        out = tmp / f"hours_{hours:g}"
         code = ("import resource, sys; from twin import run; "
-                f"run.main(['--profile', 'regular', '--duration', '3600', '--out', {str(tmp / 'hour')!r}, '--quiet']); "
+                f"run.main(['--profile', 'irregular', '--duration', {str(hours * 3600)!r}, '--out', {str(out)!r}, '--quiet']); "
                 "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
                               cwd=Path(__file__).resolve().parent.parent)
+        shutil.rmtree(out, ignore_errors=True)
         peak_mb = int(proc.stdout.split()[-1]) / 1024
-        print(f"{'1-hour regular run, streamed (d)':46s} {time.perf_counter() - t0:7.1f} s  peak memory {peak_mb:.0f} MB")
+        print(f"{f'{hours:g}-hour irregular run with IMU, streamed (d)':46s} {time.perf_counter() - t0:7.1f} s  peak memory {peak_mb:.0f} MB")
     return 0
 
 

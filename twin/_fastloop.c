@@ -36,6 +36,8 @@ typedef struct {
     /* open loop (CommandPlayback): playback != NULL replaces the controller */
     const double *playback;
     int64_t n_playback;
+    /* tps holds table entries [tps_base, ...): a long run's window (SequenceController.slide) */
+    int64_t tps_base;
 } controller_t;
 
 typedef struct {
@@ -118,7 +120,7 @@ static void gains_at(const controller_t *c, double speed, double *kp, double *ki
 /* SequenceController.step. */
 static double controller_step(controller_t *c, double cp)
 {
-    double error = c->tps[c->cs] - cp;
+    double error = c->tps[c->cs - c->tps_base] - cp;
     if (error <= c->er_th && c->apd >= c->sq_th) { /* line 17, signed as printed */
         c->cs += 1;
         c->apd = 0;
@@ -133,7 +135,7 @@ static double controller_step(controller_t *c, double cp)
         /* update_pi_parameter; Python's max(a, b) keeps a when they are equal */
         double a = c->step_period - (double)c->apd * c->dt;
         double remaining = a >= c->dt ? a : c->dt;
-        double slope = (c->tps[c->cs] - cp) / remaining;
+        double slope = (c->tps[c->cs - c->tps_base] - cp) / remaining;
         if (fabs(slope - c->rps) > c->v_th)
             gains_at(c, slope, &c->tkp, &c->tki);
     }
@@ -197,7 +199,7 @@ int64_t twin_loop_chunk(const loop_t *L, controller_t *c, const encoder_t *e, co
             cs = -1.0;
         } else {
             mc = controller_step(c, cp);
-            target = c->tps[c->cs];
+            target = c->tps[c->cs - c->tps_base];
             cs = (double)c->cs;
         }
         L->ctrl[0] = mc * L->gain;

@@ -133,19 +133,25 @@ class SequenceController:
     table_rad : array of the target positions tps[0..N-1] (the 10 ms profile).
     loop : restart at tps[0] after the last step (the firmware's behaviour),
         instead of finishing.
+    n_steps : the whole table's length when table_rad is only its first
+        window (a long run fed by `slide`, so that it never holds the table);
+        None: table_rad is the whole table.
 
     State after each `step` (names as in the paper): cs (current step index),
     apd (cycles into the step), integral (int), tkp / tki (gains in use, tki
     per cycle), rps (velocity, rad/s), error (rad), mc (command), done.
     """
 
-    def __init__(self, params: ControllerParams, table_rad: np.ndarray, loop: bool = False):
+    def __init__(self, params: ControllerParams, table_rad: np.ndarray, loop: bool = False, n_steps: int | None = None):
         table = np.asarray(table_rad, dtype=float)
-        if table.ndim != 1 or len(table) < 2:
+        if table.ndim != 1 or len(table) < (2 if n_steps is None else 1):
             raise InputError("the controller needs a table of at least 2 target positions")
+        if n_steps is not None and (loop or n_steps < max(2, len(table))):
+            raise ValueError("a windowed table needs n_steps >= 2 and its window, and cannot loop")
         self.p = params
         self.tps = table.tolist()  # Python floats: cheaper than numpy scalars in the 10 kHz loop
-        self.n = len(self.tps)
+        self.tps_base = 0  # the table index of tps[0]: step cs reads tps[cs - tps_base]
+        self.n = len(self.tps) if n_steps is None else n_steps
         self.loop = loop
         self._dt = params.control_period_s
         self._sq_th = params.step_cycles
@@ -173,6 +179,16 @@ class SequenceController:
         # apd counts on past sq_th while a step waits for the error threshold.
         return self.cycles - ((self.laps * self.n + self.cs) * self._sq_th + min(self.apd, self._sq_th))
 
+    def slide(self, first: int, window_rad) -> None:
+        """Hold table entries [first, first + len(window_rad)) instead (a windowed table).
+
+        The caller keeps the current step cs inside the window: cs advances
+        at most once per step_cycles cycles, so a window of the next
+        cycles // step_cycles + 2 entries from cs lasts that many cycles.
+        """
+        self.tps = np.asarray(window_rad, dtype=float).tolist()
+        self.tps_base = first
+
     def gains_at(self, speed_rad_s: float) -> tuple[float, float]:
         """Linear interpolation of (mu1 Kp, mu2 Ki per cycle) on |speed|, clamped to the table."""
         v = abs(speed_rad_s)
@@ -188,13 +204,13 @@ class SequenceController:
     def update_pi_parameter(self, cp: float) -> None:
         """Algorithm 2: re-schedule the gains from the slope needed to reach tps[cs] on time."""
         remaining_s = max(self.p.step_period_s - self.apd * self._dt, self._dt)  # deviation 4
-        slope = (self.tps[self.cs] - cp) / remaining_s
+        slope = (self.tps[self.cs - self.tps_base] - cp) / remaining_s
         if abs(slope - self.rps) > self.p.velocity_threshold_rad_s:
             self.tkp, self.tki = self.gains_at(slope)  # deviation 5
 
     def step(self, cp: float) -> float:
         """One control cycle on encoder angle cp [rad]; returns the saturated command mc."""
-        error = self.tps[self.cs] - cp
+        error = self.tps[self.cs - self.tps_base] - cp
         if error <= self.p.error_threshold_rad and self.apd >= self._sq_th:  # line 17, signed as printed
             self.cs += 1
             self.apd = 0

@@ -39,6 +39,7 @@ class Controller(ctypes.Structure):
     ] + [(n, ctypes.c_double) for n in ("integral", "rps", "prv_cp", "error", "mc", "tkp", "tki")] + [
         ("playback", ctypes.POINTER(ctypes.c_double)),
         ("n_playback", ctypes.c_int64),
+        ("tps_base", ctypes.c_int64),
     ]
 
 

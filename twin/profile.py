@@ -71,35 +71,116 @@ class MotionProfile:
         return cols
 
 
-def table_times(duration_s: float) -> np.ndarray:
-    """The grid 0, 0.01, ..., duration (inclusive when duration is a multiple)."""
+def table_rows(duration_s: float) -> int:
+    """How many points the grid 0, 0.01, ..., duration has (the last inclusive when duration is a multiple)."""
     if not np.isfinite(duration_s) or duration_s <= 0:
         raise InputError(f"duration must be a positive number of seconds, got {duration_s}")
     n = int(np.floor(duration_s / TABLE_STEP_S + 1e-9)) + 1
     if n < 2:
         raise InputError(f"duration {duration_s} s is shorter than one table step ({TABLE_STEP_S} s)")
-    return np.arange(n) * TABLE_STEP_S
+    return n
+
+
+def table_times(duration_s: float) -> np.ndarray:
+    """The grid 0, 0.01, ..., duration (inclusive when duration is a multiple)."""
+    return np.arange(table_rows(duration_s)) * TABLE_STEP_S
+
+
+class TableSource:
+    """A profile's table rows on demand, so that a long run never holds the whole table.
+
+    rows(first, count) gives rows [first, first + count) (clipped to the
+    table) as a MotionProfile whose time_s starts at first * TABLE_STEP_S;
+    each row is a function of its index alone, so the rows of any split
+    concatenate to whole()'s, bit for bit.
+    """
+
+    def __init__(self, n_rows: int, meta: dict[str, Any]):
+        self.n_rows = n_rows
+        self.meta = meta
+
+    @property
+    def duration_s(self) -> float:
+        return float((self.n_rows - 1) * TABLE_STEP_S)
+
+    def rows(self, first: int, count: int) -> MotionProfile:
+        first = max(0, min(first, self.n_rows))
+        return self._rows(np.arange(first, min(self.n_rows, first + max(count, 0))))
+
+    def whole(self) -> MotionProfile:
+        return self.rows(0, self.n_rows)
+
+    def _rows(self, index: np.ndarray) -> MotionProfile:
+        raise NotImplementedError
+
+
+class InMemorySource(TableSource):
+    """Rows of a table already computed (a user's CSV, the sweep)."""
+
+    def __init__(self, profile: MotionProfile):
+        super().__init__(len(profile.time_s), profile.meta)
+        self._profile = profile
+
+    def whole(self) -> MotionProfile:
+        return self._profile
+
+    def _rows(self, index: np.ndarray) -> MotionProfile:
+        p = self._profile
+        cut = {f.name: (getattr(p, f.name)[index] if isinstance(getattr(p, f.name), np.ndarray) else getattr(p, f.name))
+               for f in dataclasses.fields(MotionProfile)}
+        return MotionProfile(**cut)
+
+
+class ZeroSource(TableSource):
+    """A table of zeros (the static and chirp profiles), any length."""
+
+    def _rows(self, index: np.ndarray) -> MotionProfile:
+        zeros = np.zeros(len(index))
+        return MotionProfile(index * TABLE_STEP_S, zeros, zeros, zeros, meta=self.meta)
+
+
+class ModelSource(TableSource):
+    """The ship model's response (model_profile), computed for the rows asked for."""
+
+    def __init__(self, n_rows: int, meta: dict[str, Any], params: ship.ShipParams, excitation: waves.Excitation):
+        super().__init__(n_rows, meta)
+        self._response = _ShipResponse(params, excitation)
+
+    def _rows(self, index: np.ndarray) -> MotionProfile:
+        t = index * TABLE_STEP_S
+        x, xdot = self._response.at(t)
+        return MotionProfile(time_s=t, angle_rad=x[:, 2], rate_rad_s=x[:, 3], accel_rad_s2=xdot[:, 3],
+                             heave_m=x[:, 0], heave_rate_m_s=x[:, 1], heave_accel_m_s2=xdot[:, 1], meta=self.meta)
+
+
+class _ShipResponse:
+    """Eq. (4)'s exact solution from x(0) = x0 (rest), evaluated at any times."""
+
+    def __init__(self, params: ship.ShipParams, excitation: waves.Excitation, x0: np.ndarray | None = None):
+        self.a, self.b = ship.state_space(params)
+        self.excitation = excitation
+        x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+        # Particular solution: one complex state phasor per input sinusoid.
+        u = np.stack([excitation.force_n, excitation.moment_n_m], axis=1)  # K x 2
+        self.xk = np.stack([np.linalg.solve(1j * w * np.eye(4) - self.a, self.b @ uk) for w, uk in zip(excitation.omega_rad_s, u)])
+        # Homogeneous part e^{At} c with c = x0 - x_p(0), via A = V diag(lam) V^-1.
+        self.lam, v = np.linalg.eig(self.a)
+        coeff = np.linalg.solve(v, x0 - _sum_of_phasors(np.zeros(1), excitation.omega_rad_s, self.xk)[0])
+        self.h = coeff[:, None] * v.T
+
+    def at(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(time_s, dtype=float)
+        x = _sum_of_phasors(t, self.excitation.omega_rad_s, self.xk) + _sum_of_phasors(t, -1j * self.lam, self.h)
+        u_t = np.stack([self.excitation.force(t), self.excitation.moment(t)], axis=1)
+        xdot = _times(x, self.a.T) + _times(u_t, self.b.T)
+        return x, xdot
 
 
 def ship_response(
     params: ship.ShipParams, excitation: waves.Excitation, time_s: np.ndarray, x0: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact state x(t) (N x 4) and its derivative x'(t) of eq. (4), from x(0) = x0 (rest)."""
-    a, b = ship.state_space(params)
-    t = np.asarray(time_s, dtype=float)
-    x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
-    # Particular solution: one complex state phasor per input sinusoid.
-    u = np.stack([excitation.force_n, excitation.moment_n_m], axis=1)  # K x 2
-    xk = np.stack([np.linalg.solve(1j * w * np.eye(4) - a, b @ uk) for w, uk in zip(excitation.omega_rad_s, u)])
-    x_p = _sum_of_phasors(t, excitation.omega_rad_s, xk)
-    # Homogeneous part e^{At} c with c = x0 - x_p(0), via A = V diag(lam) V^-1.
-    lam, v = np.linalg.eig(a)
-    coeff = np.linalg.solve(v, x0 - x_p[0])
-    x_h = _sum_of_phasors(t, -1j * lam, coeff[:, None] * v.T)
-    x = x_p + x_h
-    u_t = np.stack([excitation.force(t), excitation.moment(t)], axis=1)
-    xdot = _times(x, a.T) + _times(u_t, b.T)
-    return x, xdot
+    return _ShipResponse(params, excitation, x0).at(time_s)
 
 
 # Every row below is computed by elementwise operations in a fixed order, never by a matrix
@@ -138,6 +219,19 @@ def model_profile(
     'irregular' (eq. 15, phases from np.random.default_rng(seed)).
     spectrum: overrides the waves file's irregular spectrum.
     """
+    return model_source(axis, wave, duration_s, seed, ship_path, waves_path, spectrum).whole()
+
+
+def model_source(
+    axis: str,
+    wave: str,
+    duration_s: float,
+    seed: int = 0,
+    ship_path: str | Path | None = None,
+    waves_path: str | Path | None = None,
+    spectrum: str | None = None,
+) -> ModelSource:
+    """model_profile's table as a TableSource: rows computed when asked for (long streamed runs)."""
     if wave not in PROFILE_KINDS:
         raise InputError(f"unknown wave '{wave}': use regular or irregular")
     params = ship.load_ship(axis, ship_path)
@@ -164,18 +258,7 @@ def model_profile(
                 "phase_rad": np.asarray(phases).tolist(),
             },
         )
-    t = table_times(duration_s)
-    x, xdot = ship_response(params, excitation, t)
-    return MotionProfile(
-        time_s=t,
-        angle_rad=x[:, 2],
-        rate_rad_s=x[:, 3],
-        accel_rad_s2=xdot[:, 3],
-        heave_m=x[:, 0],
-        heave_rate_m_s=x[:, 1],
-        heave_accel_m_s2=xdot[:, 1],
-        meta=meta,
-    )
+    return ModelSource(table_rows(duration_s), meta, params, excitation)
 
 
 def from_samples(time_s: np.ndarray, angle_rad: np.ndarray, source: str = "samples") -> MotionProfile:

@@ -34,12 +34,19 @@ CONTROL_RATE_HZ = 10000  # section V
 
 def build_profile(name: str, axis: str, duration_s: float | None, seed: int, waves_path=None, ship_path=None) -> profile.MotionProfile:
     """The named profile, or a user CSV resampled and checked against the motor."""
+    return build_source(name, axis, duration_s, seed, waves_path, ship_path).whole()
+
+
+def build_source(name: str, axis: str, duration_s: float | None, seed: int, waves_path=None, ship_path=None) -> profile.TableSource:
+    """build_profile's table as a TableSource: the model and static tables are computed a window at a time when streamed."""
     if name in ("regular", "irregular"):
-        return profile.model_profile(axis, name, 20.0 if duration_s is None else duration_s, seed, ship_path, waves_path)
+        return profile.model_source(axis, name, 20.0 if duration_s is None else duration_s, seed, ship_path, waves_path)
     if name in ("static", "chirp"):
-        t = profile.table_times(20.0 if duration_s is None else duration_s)
-        zeros = np.zeros_like(t)
-        return profile.MotionProfile(t, zeros, zeros, zeros, meta={"source": name})
+        return profile.ZeroSource(profile.table_rows(20.0 if duration_s is None else duration_s), {"source": name})
+    return profile.InMemorySource(_profile_in_memory(name, duration_s))
+
+
+def _profile_in_memory(name: str, duration_s: float | None) -> profile.MotionProfile:
     if name == "sweep":  # the closed-loop identification sweep (twin/chirp.py), tracked by the controller
         duration = CHIRP_DURATION_S if duration_s is None else duration_s
         t = profile.table_times(duration)
@@ -226,11 +233,14 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
     mount = plant.load_mount(args.mount_params)
     encoder_params = load_encoder(args.encoder_params)
     controller_params = load_controller(args.controller_params, args.gains, command_limit=plant.command_limit(motor))
-    prof = build_profile(args.profile, args.axis, args.duration, args.seed, args.wave_params, args.ship_params)
+    source = build_source(args.profile, args.axis, args.duration, args.seed, args.wave_params, args.ship_params)
+    streamed = args.stream or source.duration_s > stream.STREAM_ABOVE_S
+    # Streamed, the table is computed a window at a time (twin/stream.py); in one piece it is held whole.
+    prof = source if streamed else source.whole()
     name = Path(args.profile).stem if args.profile not in NAMED_PROFILES else args.profile
     out = Path(args.out) if args.out else Path("runs") / f"{name}_{args.axis}_s{args.seed}"
     if prof.meta.get("source") == "user-csv":
-        profile.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
+        profile.check_feasible(source.whole(), lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
     model = plant.build_model(args.axis, motor, mount)
     encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
     trace_every = CONTROL_RATE_HZ // args.trace_rate_hz
@@ -240,18 +250,20 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
     if args.profile == "chirp":
         t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
         driver = simulate.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller_params.command_limit)
+    elif streamed:  # the first window; stream.write_streamed slides it along
+        driver = SequenceController(controller_params, source.rows(0, stream.WINDOW_STEPS).angle_rad, n_steps=source.n_rows)
     else:
         driver = SequenceController(controller_params, prof.angle_rad)
     fast = False if args.python_loop else "auto"
     samples = pose = trace_cols = None
-    if args.stream or prof.duration_s > stream.STREAM_ABOVE_S:
+    if streamed:
         # Long runs: each second written as it is simulated (twin/stream.py), so memory stays bounded.
         with atomic_dir(out) as tmp:
             trace, tracking, imu_meta = stream.write_streamed(
-                tmp, model, driver, encoder, motor, trace_every, float(prof.angle_rad[0]), prof,
+                tmp, model, driver, encoder, motor, trace_every, float(source.rows(0, 1).angle_rad[0]), source,
                 None if args.no_imu else imu_params, np.random.default_rng(imu_seed), args.ideal_imu, CONTROL_RATE_HZ, show, fast)
-            meta = run_meta(args, prof, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
-            csvio.write_columns(tmp / "profile.csv", prof.columns())
+            meta = run_meta(args, source, trace, tracking, imu_meta, motor, mount, encoder_params, controller_params, imu_params)
+            stream.write_profile(tmp / "profile.csv", source)
             csvio.write_json(tmp / "meta.json", meta)
         if show and sys.stderr.isatty():
             print(file=sys.stderr)
@@ -269,7 +281,7 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
               + ("" if trace.finished else "; the profile did NOT finish within twice its length"))
     if recorder is not None:
         recorder.record([out])
-    return RunResult(out, trace, meta, samples, pose, trace_cols, None if trace_cols is None else prof.columns())
+    return RunResult(out, trace, meta, samples, pose, trace_cols, None if streamed else prof.columns())
 
 
 if __name__ == "__main__":

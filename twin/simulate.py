@@ -180,6 +180,7 @@ def iter_loop(
     initial_angle_rad: float = 0.0,
     chunk_cycles: int = 10000,
     fast: bool | str = False,
+    window: Callable[[int, int], tuple[int, np.ndarray]] | None = None,
 ):
     """run_loop in pieces of chunk_cycles cycles, for long runs streamed to disk with bounded memory.
 
@@ -188,6 +189,11 @@ def iter_loop(
     stays that of one chunk. The controller and encoder end as run_loop leaves them
     (with the compiled loop, the controller's state is copied back when the run
     ends; between chunks only its `done` is current).
+
+    window(cs, entries) -> (first, values): for a SequenceController built
+    with n_steps (a windowed table), the table entries from first on that
+    cover steps cs .. cs + entries - 1; it is asked before every chunk, so
+    that only a window of the table is ever held.
     """
     if chunk_cycles <= 0:
         raise ValueError("chunk_cycles must be positive")
@@ -196,6 +202,8 @@ def iter_loop(
     k = 0
     while k < max_cycles and not controller.done:
         k_end = min(max_cycles, k + chunk_cycles)
+        if window is not None:  # cs advances at most once per step_cycles cycles
+            stepper.slide(*window(stepper.current_step(), (k_end - k) // controller.p.step_cycles + 2))
         sens = np.empty((k_end - k, model.nsensordata))
         rec = np.empty(((k_end - k) // trace_every + 1, 7))
         k_new, n = stepper.advance(k, k_end, sens, rec)
@@ -242,7 +250,7 @@ class _PythonStepper:
         self.gain, self.trace_every = gain, trace_every
         if isinstance(controller, SequenceController):
             self.nominal = controller.n * controller.p.step_cycles
-            self.target = lambda: controller.tps[controller.cs]
+            self.target = lambda: controller.tps[controller.cs - controller.tps_base]
         else:
             self.nominal = controller.n_cycles
             self.target = controller.target
@@ -268,6 +276,12 @@ class _PythonStepper:
             sens[k - k0] = sd
             k += 1
         return k, j
+
+    def current_step(self) -> int:
+        return self.controller.cs
+
+    def slide(self, first: int, values: np.ndarray) -> None:
+        self.controller.slide(first, values)
 
     def finish(self, k: int) -> None:
         """Nothing to copy back: the Python objects were stepped themselves."""
@@ -304,7 +318,7 @@ class _CompiledStepper:
             c.dt, c.step_period, c.er_th = controller._dt, p.step_period_s, p.error_threshold_rad
             c.v_th, c.limit = p.velocity_threshold_rad_s, p.command_limit
             c.sq_th, c.vel_cycles, c.n_speeds = controller._sq_th, controller._vel_cycles, len(arrays[0])
-            c.n, c.loop = controller.n, int(controller.loop)
+            c.n, c.loop, c.tps_base = controller.n, int(controller.loop), controller.tps_base
             for name in _CONTROLLER_STATE:
                 setattr(c, name, getattr(controller, name))
             c.has_prv_cp = controller.prv_cp is not None
@@ -328,6 +342,16 @@ class _CompiledStepper:
         self._n_rec = ctypes.c_int64()
         self._k_failed = ctypes.c_int64()
         self._fastloop = fastloop
+
+    def current_step(self) -> int:
+        return self.c.cs
+
+    def slide(self, first: int, values: np.ndarray) -> None:
+        """Point the C controller at a new window of the table (kept alive here until the next)."""
+        self._window = np.array(values, dtype=np.float64)
+        self.c.tps = self._window.ctypes.data_as(self._ctypes.POINTER(self._ctypes.c_double))
+        self.c.tps_base = first
+        self.controller.slide(first, self._window)
 
     def advance(self, k0: int, k_end: int, sens: np.ndarray, rec: np.ndarray) -> tuple[int, int]:
         """As _PythonStepper.advance; sens and rec must be C-contiguous float64 with room for the chunk."""

@@ -3,13 +3,16 @@
 A one-piece run (twin.run) keeps every 10 kHz sensor row until the end: about
 0.7 GB per 5 simulated minutes. Streamed, the loop runs one second at a time
 (simulate.iter_loop) and each second's trace rows, IMU samples and ground
-truth are formatted and appended to the files at once, so memory is that of
-one chunk plus the profile. The rows are the one-piece run's, byte for byte:
+truth are formatted and appended to the files at once. The profile's table is
+computed a window at a time too (profile.TableSource): the controller holds
+the next WINDOW_STEPS entries, the reference the rows around the chunk, and
+profile.csv is written in pieces at the end; so memory is that of one chunk,
+whatever the duration. The rows are the one-piece run's, byte for byte:
 
 - the chunks are the 10000-cycle pieces twin.run feeds the IMU model anyway
   (run.IMU_CHUNK_CYCLES), so the model makes the same calls and draws;
-- every other output is a per-row function of its row (np.interp of the
-  reference; the ground-truth pose interpolated at an IMU sample time between
+- every other output is a per-row function of its row (a table row of its
+  index, profile.TableSource; np.interp of the reference; the ground-truth pose interpolated at an IMU sample time between
   the two loop rows around it, the previous chunk's last row kept for the
   samples that fall between chunks; the CSV text of a value).
 
@@ -28,8 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from twin import csvio, euroc, groundtruth, imu, simulate
+from twin.profile import TABLE_STEP_S
 
 CHUNK_CYCLES = 10000  # one second at 10 kHz; must stay run.IMU_CHUNK_CYCLES (the IMU model's pieces)
+WINDOW_STEPS = 128  # the controller's first window of the table; later ones are sized by iter_loop
+PROFILE_PIECE_ROWS = 100_000  # profile.csv written this many rows at a time
 STREAM_ABOVE_S = 300.0  # twin.run streams runs longer than this by itself (a one-piece run: ~0.8 GB at 300 s)
 
 
@@ -59,10 +65,32 @@ class _Appender:
         self._f.close()
 
 
-def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int, initial_angle_rad: float, prof,
+def write_profile(path: Path, source) -> None:
+    """profile.csv from a TableSource, a piece at a time: the bytes csvio.write_columns writes for the whole table."""
+    f = None
+    try:
+        for first in range(0, source.n_rows, PROFILE_PIECE_ROWS):
+            cols = source.rows(first, PROFILE_PIECE_ROWS).columns()
+            if f is None:
+                f = _Appender(path, ",".join(cols))
+            f.add(list(cols.values()))
+    finally:
+        if f is not None:
+            f.close()
+
+
+def _reference_rows(source, t_first_s: float, t_last_s: float):
+    """The table rows around [t_first_s, t_last_s]: np.interp on them gives what it gives on the whole table."""
+    first = min(max(0, int(t_first_s / TABLE_STEP_S) - 1), source.n_rows - 2)
+    return source.rows(first, int(t_last_s / TABLE_STEP_S) + 3 - first)
+
+
+def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int, initial_angle_rad: float, source,
                    imu_params: imu.ImuParams | None, imu_rng, ideal: bool, control_rate_hz: int, progress=None, fast="auto"):
     """Run and write trace.csv (and the mav0 IMU files unless imu_params is None) into folder.
 
+    source is the profile's profile.TableSource; a SequenceController driver
+    holds a window of it (built with n_steps), slid along chunk by chunk.
     Returns (Summary, tracking metrics or None for the open loop, meta.json's "imu" entry or None).
     """
     from twin.runs import TRACE_COLUMNS
@@ -87,8 +115,9 @@ def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int
     t0 = time.perf_counter()
     k = 0
     try:
+        window = None if open_loop else (lambda cs, entries: (cs, source.rows(cs, entries).angle_rad))
         for chunk in simulate.iter_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=initial_angle_rad,
-                                        chunk_cycles=CHUNK_CYCLES, fast=fast):
+                                        chunk_cycles=CHUNK_CYCLES, fast=fast, window=window):
             rec, sens = chunk.trace, chunk.sensors
             t_rows = np.arange(chunk.first_cycle, chunk.first_cycle + len(sens)) * dt  # as Trace.full_time_s
             angle = sens[:, slices["rotor_angle"]][:, 0]
@@ -96,8 +125,9 @@ def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int
             if open_loop:
                 reference = np.full(len(rec), np.nan)
             else:
-                reference = np.interp(rec[:, 0], prof.time_s, prof.angle_rad)
-                e = np.abs(angle - np.interp(t_rows, prof.time_s, prof.angle_rad))
+                near = _reference_rows(source, t_rows[0], t_rows[-1])
+                reference = np.interp(rec[:, 0], near.time_s, near.angle_rad)
+                e = np.abs(angle - np.interp(t_rows, near.time_s, near.angle_rad))
                 abs_sums.append(float(np.sum(e)))
                 sq_sums.append(float(np.sum(e * e)))
                 max_abs, n_err = max(max_abs, float(np.max(e))), n_err + len(e)
