@@ -222,16 +222,9 @@ def model_profile(
     return model_source(axis, wave, duration_s, seed, ship_path, waves_path, spectrum).whole()
 
 
-def model_source(
-    axis: str,
-    wave: str,
-    duration_s: float,
-    seed: int = 0,
-    ship_path: str | Path | None = None,
-    waves_path: str | Path | None = None,
-    spectrum: str | None = None,
-) -> ModelSource:
-    """model_profile's table as a TableSource: rows computed when asked for (long streamed runs)."""
+def model_source(axis: str, wave: str, duration_s: float, seed: int = 0, ship_path: str | Path | None = None,
+                 waves_path: str | Path | None = None, spectrum: str | None = None) -> ModelSource:
+    """model_profile's table as a TableSource (same arguments): rows computed when asked for (long streamed runs)."""
     if wave not in PROFILE_KINDS:
         raise InputError(f"unknown wave '{wave}': use regular or irregular")
     params = ship.load_ship(axis, ship_path)
