@@ -233,8 +233,10 @@ def _ray_env(**changes) -> dict[str, str]:
 
 
 @pytest.fixture
-def ray_cluster(tmp_path):
-    """A real local Ray head with token authentication (Ray's default since 2.61), its own token in tmp_path."""
+def ray_cluster(tmp_path, request):
+    """A real local Ray head with token authentication (Ray's default since 2.61), its own token in tmp_path;
+    with request.param = 2 (indirect), a second node of 1 CPU joined to a head of 1 CPU: a cluster of two."""
+    nodes = getattr(request, "param", 1)
     import secrets
     import shutil
     import socket
@@ -252,10 +254,15 @@ def ray_cluster(tmp_path):
     token.chmod(0o600)
     # Token mode set explicitly, so the test means the same on a Ray that does not default to it.
     env = _ray_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=str(token))
-    start = subprocess.run([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
-                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+    start = subprocess.run([ray_cli, "start", "--head", f"--port={port}", f"--num-cpus={2 if nodes == 1 else 1}",
+                            "--include-dashboard=false", "--disable-usage-stats"],
+                           capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
     try:
         assert start.returncode == 0, start.stderr
+        for _ in range(nodes - 1):  # a worker node: its own raylet and object store, as on another machine
+            join = subprocess.run([ray_cli, "start", f"--address=127.0.0.1:{port}", "--num-cpus=1", "--disable-usage-stats"],
+                                  capture_output=True, text=True, timeout=120, env=env)
+            assert join.returncode == 0, join.stderr
         yield {"address": f"127.0.0.1:{port}", "env": env}
     finally:
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, env=env)
@@ -278,6 +285,20 @@ def test_ray_executor_builds_the_same_dataset(tmp_path, ray_cluster):
     r = subprocess.run(cmd + ["--out", str(tmp_path / "ray")], capture_output=True, text=True, timeout=300, env=ray_cluster["env"])
     assert r.returncode == 0, r.stderr
     assert build(tmp_path / "local", cfg, 3, 2) == 0
+    assert tree_bytes(tmp_path / "ray") == tree_bytes(tmp_path / "local")
+
+
+@pytest.mark.parametrize("ray_cluster", [2], indirect=True)
+def test_ray_on_a_cluster_of_two_nodes_builds_the_local_dataset(tmp_path, ray_cluster):
+    """The runs spread over both nodes, and the files are the local build's, byte for byte."""
+    cfg = config(tmp_path, duration_s="1.5")
+    cmd = [sys.executable, "-m", "twin.dataset", "--runs", "6", "--config", str(cfg), "--executor", "ray",
+           "--address", ray_cluster["address"], "--out", str(tmp_path / "ray")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=ray_cluster["env"])
+    assert r.returncode == 0, r.stderr
+    line = next(ln for ln in r.stdout.splitlines() if ln.startswith("ray: "))
+    assert "6 runs on 2 node(s)" in line, line
+    assert build(tmp_path / "local", cfg, 6, 2) == 0
     assert tree_bytes(tmp_path / "ray") == tree_bytes(tmp_path / "local")
 
 

@@ -411,8 +411,11 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]],
         return
     import ray
 
+    def build_on_node(root_s: str, run: dict[str, Any], csv: bool) -> dict[str, Any]:
+        return {**build_run(root_s, run, csv), "node": ray.get_runtime_context().get_node_id()}
+
     try:
-        task = ray.remote(build_run)
+        task = ray.remote(build_on_node)
         pending = [task.remote(str(root.resolve()), r, csv) for r in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -452,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="dataset folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
     parser.add_argument("--config", default=None, help="configuration TOML (default assets/params/dataset.toml)")
-    parser.add_argument("--executor", default="local", help="local (process workers, default) or ray")
+    parser.add_argument("--executor", default="local", help="local (process workers, default) or ray (DIR on a filesystem every node mounts at the same path)")
     parser.add_argument("--address", default=None, help="with --executor ray: the cluster's address (HOST:PORT); default: start a local one")
     parser.add_argument("--csv", action="store_true", help="also write each run's CSV files (as python -m twin.run does) beside its Parquet rows")
     args = parser.parse_args(argv)
@@ -493,8 +496,11 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     done_sim_s = 0.0
     tty = sys.stderr.isatty()
+    per_node: dict[str, int] = {}
     for k, r in enumerate(execute(args.executor, args.workers, root, todo, args.csv), 1):
         done_sim_s += r["duration_s"]
+        if "node" in r:
+            per_node[r["node"]] = per_node.get(r["node"], 0) + 1
         wall = time.perf_counter() - t0
         left = wall / k * (len(todo) - k)
         line = f"  {k}/{len(todo)} runs  {done_sim_s / wall:6.1f} simulated s per wall s  {left:5.0f} s left"
@@ -504,6 +510,9 @@ def main(argv: list[str] | None = None) -> int:
             print(line, file=sys.stderr, flush=True)
     if todo and tty:
         print(file=sys.stderr)
+    if per_node:
+        print(f"ray: {len(todo)} runs on {len(per_node)} node(s): "
+              + ", ".join(f"{node[:8]} {n}" for node, n in sorted(per_node.items())))
     parquet = place_pieces(root, runs)
     manifest = {
         "config": cfg,
