@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin import calibrate, groundtruth, imu, imu_calibration, plant, rundata  # noqa: E402
 from twin.params import default_path  # noqa: E402
-from twin.cli import atomic_dir, run_main  # noqa: E402
+from twin.cli import atomic_dir, check_out, run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 
 
@@ -123,6 +123,7 @@ def check_improvement(hw_dir: str, base: tuple[Path, Path], fitted: tuple[Path, 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    check_out(args.out, "calibration.json")  # before the fits
     cmd = "python tools/calibrate.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     base_motor_path = Path(args.motor_params) if args.motor_params else Path(default_path("motor"))
     base_imu_path = Path(args.imu_params) if args.imu_params else Path(default_path("imu"))
@@ -187,7 +188,7 @@ def main(argv=None) -> int:
                             comments=imu_comments)
     summary["synthetic"] = synthetic
     out = Path(args.out)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, "calibration.json") as tmp:
         (tmp / "motor.toml").write_text(motor_text)
         (tmp / "imu.toml").write_text(imu_text)
         plant.load_motor(tmp / "motor.toml")  # what twin.run will read back

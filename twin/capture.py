@@ -42,6 +42,7 @@ import numpy as np
 
 from twin import hwrun, imu, runs
 from twin import protocol as P
+from twin.cli import check_out
 from twin.errors import InputError
 from twin.link import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, DeviceClient, DeviceRefused, LinkError, open_port
 
@@ -612,7 +613,7 @@ def main(argv: list[str] | None = None) -> int:
     from twin.ship import check_axis
 
     check_axis(a.axis)
-    out = Path(a.out)
+    out = check_out(a.out)  # before the port is touched
     prof = _load_profile(a)
     imu.load_imu(a.imu_params)  # refuse a bad file before touching the port
     if a.from_raw is not None:

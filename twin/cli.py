@@ -62,20 +62,62 @@ def _umask() -> int:
     return mask
 
 
+RUN_MARKER = "meta.json"  # a run folder's: twin.run, capture, import_log and the synthetic fixtures write it
+RUN_SOURCES = ("twin", "hardware")  # the meta.json "source" of the run folders this project writes
+
+
+def _ours(path: Path, marker: str) -> bool:
+    """Whether the folder is an output of this project of the kind that writes `marker`."""
+    f = path / marker
+    if not f.is_file() or f.is_symlink():
+        return False
+    if marker != RUN_MARKER:
+        return True
+    import json
+
+    try:
+        meta = json.loads(f.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(meta, dict) and meta.get("source") in RUN_SOURCES
+
+
+def check_out(path: str | Path, marker: str = RUN_MARKER) -> Path:
+    """Refuse an output folder that would replace something this project did not write.
+
+    `path` may be new, or a folder this kind of command wrote before (its
+    `marker` file says so; a run folder's meta.json must name a source of
+    this project's), which atomic_dir replaces once the new one is complete.
+    Anything else, a file, a link, `.`, a folder of runs or of the user's own
+    files, is refused with one line: called before any work starts.
+    """
+    path = Path(path)
+    if not os.path.lexists(path):
+        return path
+    if path.is_symlink() or not path.is_dir() or not _ours(path, marker) or path.resolve() == Path.cwd().resolve():
+        what = "a file" if path.is_file() and not path.is_symlink() else "a link" if path.is_symlink() else "a folder"
+        raise InputError(f"{path}: exists and is {what} this command did not write (no {marker} of its own); "
+                         "it is never replaced: choose another --out, or move it away yourself")
+    return path
+
+
 @contextlib.contextmanager
-def atomic_dir(path: str | Path) -> Iterator[Path]:
+def atomic_dir(path: str | Path, marker: str = RUN_MARKER) -> Iterator[Path]:
     """Yield a temporary sibling folder; rename it to `path` only when complete.
 
     A killed run leaves only a dot-named temporary folder, never one that looks
-    finished. An existing `path` is replaced only after the new one is complete.
+    finished. An existing `path` is replaced only after the new one is
+    complete, and only when check_out accepts it (checked again at the
+    replacement: nothing the user made is ever removed).
     """
-    path = Path(path)
+    path = check_out(path, marker)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
-        if path.exists():
+        if os.path.lexists(path):
+            check_out(path, marker)
             old = path.with_name(f".{path.name}.old")
             shutil.rmtree(old, ignore_errors=True)
             os.replace(path, old)

@@ -39,8 +39,10 @@ import numpy as np
 
 from twin import alignment, comparison, rundata, runs
 from twin import view as viewer
-from twin.cli import atomic_dir
+from twin.cli import atomic_dir, check_out
 from twin.errors import InputError
+
+COMPARE_MARKER = "metrics.json"  # what makes a folder a comparison this command wrote (check_out)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -264,7 +266,7 @@ def _json_ready(x):
 
 def write_outputs(out: Path, a, b, al, result: dict) -> None:
     """report.md, metrics.json and the PNGs, written atomically as one folder."""
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, COMPARE_MARKER) as tmp:
         figures = _figures(tmp, a, b, al, result)
         (tmp / "metrics.json").write_text(json.dumps(_json_ready(result), indent=2, allow_nan=False) + "\n")
         (tmp / "report.md").write_text(report_md(result, figures))
@@ -276,8 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("rate_hz", "window_s", "max_lag_s"):
         if not (math.isfinite(getattr(args, name)) and getattr(args, name) > 0):
             raise InputError(f"--{name.replace('_', '-')} must be a positive number")
-    a, b, al, result = compare(args.run_a, args.run_b, args.tolerances, args.rate_hz, args.window_s, args.max_lag_s, args.align)
     out = Path(args.out) if args.out else Path("runs") / f"compare_{Path(args.run_a).name}_vs_{Path(args.run_b).name}"
+    check_out(out, COMPARE_MARKER)
+    a, b, al, result = compare(args.run_a, args.run_b, args.tolerances, args.rate_hz, args.window_s, args.max_lag_s, args.align)
     write_outputs(out, a, b, al, result)
     print(f"alignment: {al.method}; offset {al.offset_s * 1e3:.4f} ms, drift {al.drift_ppm:.3f} ppm (A onto B)")
     if al.method == alignment.METHOD_SIGNAL:

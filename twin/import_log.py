@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import hwrun, imu, runs
+from twin.cli import check_out
 from twin.csvio import read_rows
 from twin.errors import InputError
 from twin.runs import TRACE_COLUMNS
@@ -242,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if a.out is None:
         raise InputError("--out DIR is required (or --list)")
+    check_out(a.out)  # before the log is read
     from twin.ship import check_axis
 
     check_axis(a.axis)

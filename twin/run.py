@@ -22,7 +22,7 @@ import numpy as np
 from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate, stream
 from twin import view as viewer  # the viewer options only; rerun loads only when one is given
 from twin.chirp import CHIRP_DURATION_S, CHIRP_F0_HZ, CHIRP_F1_HZ, SWEEP_VELOCITY_RAD_S, chirp_command, sweep_angle_rad
-from twin.cli import atomic_dir
+from twin.cli import atomic_dir, check_out
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
 from twin.errors import InputError
@@ -238,7 +238,7 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
     # Streamed, the table is computed a window at a time (twin/stream.py); in one piece it is held whole.
     prof = source if streamed else source.whole()
     name = Path(args.profile).stem if args.profile not in NAMED_PROFILES else args.profile
-    out = Path(args.out) if args.out else Path("runs") / f"{name}_{args.axis}_s{args.seed}"
+    out = check_out(Path(args.out) if args.out else Path("runs") / f"{name}_{args.axis}_s{args.seed}")  # before any work
     if prof.meta.get("source") == "user-csv":
         profile.check_feasible(source.whole(), lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
     model = plant.build_model(args.axis, motor, mount)

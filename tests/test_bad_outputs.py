@@ -1,0 +1,110 @@
+"""Nothing of the user's is ever replaced by an output (issue 18, item 1).
+
+Every command that writes a folder (`--out`) replaces only a folder that the
+same kind of command wrote before; anything else is refused with one line and
+exit 2 before any work starts, and is left byte for byte as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def snapshot(root: Path) -> dict[str, bytes | str]:
+    """Every file's bytes and every link's target under root (or root itself)."""
+    if root.is_symlink():
+        return {".": os.readlink(root)}
+    if root.is_file():
+        return {".": root.read_bytes()}
+    out: dict[str, bytes | str] = {}
+    for p in sorted(root.rglob("*")):
+        key = str(p.relative_to(root))
+        out[key] = os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else "<dir>"
+    return out
+
+
+def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def refused(r: subprocess.CompletedProcess) -> str:
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "never replaced" in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def users_things(tmp_path):
+    """What a user keeps where an --out may point: a folder of runs and notes, a file, a link, a foreign meta.json."""
+    runs = tmp_path / "runs"
+    (runs / "mine").mkdir(parents=True)
+    (runs / "notes.txt").write_text("calibration notes, not a twin output\n")
+    (runs / "mine" / "data.bin").write_bytes(bytes(range(256)))
+    (tmp_path / "report.pdf").write_bytes(b"%PDF-1.7 the user's\n")
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "keep.txt").write_text("linked to\n")
+    (tmp_path / "link").symlink_to(tmp_path / "elsewhere")
+    (tmp_path / "theirs").mkdir()
+    (tmp_path / "theirs" / "meta.json").write_text(json.dumps({"source": "another tool"}))
+    return tmp_path
+
+
+@pytest.mark.parametrize("target", ["runs", "report.pdf", "link", "theirs", "."])
+def test_twin_run_refuses_to_replace_what_it_did_not_write(users_things, target):
+    before = snapshot(users_things)
+    r = run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", target], users_things)
+    refused(r)
+    assert "wrote" not in r.stdout  # refused before the run, not after it
+    assert snapshot(users_things) == before
+
+
+def test_twin_run_replaces_its_own_run_folder(tmp_path):
+    """Rerunning the same command keeps working: a run folder's meta.json says the twin wrote it."""
+    args = ["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "r"]
+    assert run(args, tmp_path).returncode == 0
+    first = snapshot(tmp_path / "r")
+    r = run(args[:-1] + ["r"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert snapshot(tmp_path / "r").keys() == first.keys()
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())  # nothing left aside
+
+
+def test_compare_refuses_a_users_folder_and_replaces_its_own_report(tmp_path, users_things):
+    runs = [["-m", "twin.run", "--profile", "regular", "--duration", "3", "--quiet", "--out", d] for d in ("a", "b")]
+    for args in runs:
+        assert run(args, tmp_path).returncode == 0
+    before = snapshot(users_things / "runs")
+    compare = ["-m", "twin.compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out"]
+    refused(run(compare + [str(users_things / "runs")], tmp_path))
+    assert snapshot(users_things / "runs") == before
+    assert run(compare + ["cmp"], tmp_path).returncode in (0, 1)  # PASS or FAIL, a report either way
+    assert (tmp_path / "cmp" / "metrics.json").is_file()
+    again = run(compare + ["cmp"], tmp_path)
+    assert again.returncode in (0, 1), again.stderr
+    # a comparison's folder is not a run folder, and a run folder is not a comparison's
+    refused(run(compare + ["a"], tmp_path))
+    refused(run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "cmp"], tmp_path))
+
+
+def test_calibrate_refuses_a_users_folder_before_fitting(users_things):
+    before = snapshot(users_things)
+    r = run([str(REPO / "tools" / "calibrate.py"), "--out", "runs", "--chirp", "no/such/run"], users_things)
+    refused(r)
+    assert snapshot(users_things) == before
+
+
+def test_capture_refuses_a_users_folder_before_opening_the_port(users_things):
+    before = snapshot(users_things)
+    r = run(["-m", "twin.capture", "--port", "/dev/no-such-port", "--out", "runs", "--duration", "1"], users_things)
+    refused(r)
+    assert snapshot(users_things) == before
