@@ -108,3 +108,51 @@ def test_capture_refuses_a_users_folder_before_opening_the_port(users_things):
     r = run(["-m", "twin.capture", "--port", "/dev/no-such-port", "--out", "runs", "--duration", "1"], users_things)
     refused(r)
     assert snapshot(users_things) == before
+
+
+def _wait_for(predicate, timeout_s=60.0):
+    import time
+
+    deadline = time.time() + timeout_s
+    while not predicate() and time.time() < deadline:
+        time.sleep(0.02)
+    assert predicate()
+
+
+def test_a_second_writer_of_one_out_is_refused_and_the_first_completes(tmp_path):
+    """Issue 18, item 4: two twin.run into one --out; one is refused at once, the other's result stands."""
+    first = subprocess.Popen([sys.executable, "-m", "twin.run", "--profile", "regular", "--duration", "60", "--quiet",
+                              "--out", "r", "--stream"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: (tmp_path / ".r.lock").exists())
+    second = run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "r"], tmp_path)
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert second.returncode == 2 and "another command" in second.stderr and len(second.stderr.strip().splitlines()) == 1
+    assert json.loads((tmp_path / "r" / "meta.json").read_text())["duration_s"] == 60.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # lock released, nothing aside
+
+
+def test_racing_writers_never_raise_and_one_result_stands(tmp_path):
+    procs = [subprocess.Popen([sys.executable, "-m", "twin.run", "--profile", "regular", "--duration", "2", "--quiet",
+                               "--out", "r", "--seed", str(i)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for i in range(4)]
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    assert all(code in (0, 2) and "Traceback" not in err for code, err in results), results
+    assert any(code == 0 for code, _ in results)
+    assert json.loads((tmp_path / "r" / "meta.json").read_text())["seed"] in range(4)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_killed_writers_lock_and_partial_folder_are_cleaned_by_the_next(tmp_path):
+    """Issue 18, item 13: a SIGKILLed streamed run leaves its lock and its partial folder; the next run of
+    that --out takes the lock over and removes the folder, since its writer is gone."""
+    killed = subprocess.Popen([sys.executable, "-m", "twin.run", "--profile", "regular", "--duration", "600", "--quiet",
+                               "--out", "r", "--stream"], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_for(lambda: any(p.name.endswith(".partial") for p in tmp_path.iterdir()))
+    killed.kill()
+    killed.wait()
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert ".r.lock" in left and any(n.startswith(f".r.{killed.pid}.") for n in left)
+    r = run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "r"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

@@ -6,12 +6,14 @@ never a traceback, and never leaves a half-written output behind (docs/design.md
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import shutil
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -31,6 +33,8 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: list[str] | N
     except KeyboardInterrupt:
         print("interrupted; nothing was written", file=sys.stderr)
         return 130
+    finally:
+        release_claims()  # a command that stopped early holds no output's lock
 
 
 @contextlib.contextmanager
@@ -82,22 +86,113 @@ def _ours(path: Path, marker: str) -> bool:
     return isinstance(meta, dict) and meta.get("source") in RUN_SOURCES
 
 
+_CLAIMED: set[Path] = set()  # output paths this process holds the lock of
+
+
+def _alive(pid: int) -> bool:
+    """Whether the process runs (a zombie, killed but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):  # no /proc (macOS): kill's answer stands
+        return True
+
+
+def _lock_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.lock")
+
+
+def _partial_prefix(path: Path, pid: int) -> str:
+    return f".{path.name}.{pid}."
+
+
+def _release(path: Path) -> None:
+    key = path.absolute()
+    if key in _CLAIMED:
+        _CLAIMED.discard(key)
+        with contextlib.suppress(OSError):
+            if _lock_path(path).read_text().strip() == str(os.getpid()):
+                _lock_path(path).unlink()
+
+
+def release_claims() -> None:
+    """Give up every output this process holds (its command ended, whichever way)."""
+    for key in list(_CLAIMED):
+        _release(key)
+
+
+def _remove_stale_partials(path: Path) -> None:
+    """The temporary folders of writers of `path` that were killed (their process is gone)."""
+    for p in path.parent.glob(f".{_glob_escape(path.name)}.*.partial"):
+        pid = p.name[len(path.name) + 2:].split(".", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
+
+
+def _claim(path: Path) -> None:
+    """Hold `path` for this process until its output is complete: a second command writing
+    the same --out at the same time is refused, not raced (the lock file's O_EXCL create)."""
+    key = path.absolute()
+    if key in _CLAIMED:
+        return
+    lock = _lock_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            try:
+                text, age_s = lock.read_text().strip(), time.time() - lock.stat().st_mtime
+            except (OSError, UnicodeDecodeError):
+                continue  # gone meanwhile: try again
+            pid = int(text) if text.isdigit() else 0
+            # No pid yet: its writer is between creating the file and writing to it (for a few seconds at most).
+            if (pid and pid != os.getpid() and _alive(pid)) or (not pid and age_s < 10.0):
+                raise InputError(f"{path}: another command (process {pid or '?'}) is writing it; wait for it to end "
+                                 f"(or, if no such command runs, remove {lock})") from None
+            with contextlib.suppress(FileNotFoundError):  # its writer is gone: a killed run's
+                lock.unlink()
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        _CLAIMED.add(key)
+        atexit.register(_release, path)
+        _remove_stale_partials(path)
+        return
+    raise InputError(f"{path}: cannot take its lock {lock}")
+
+
 def check_out(path: str | Path, marker: str = RUN_MARKER) -> Path:
-    """Refuse an output folder that would replace something this project did not write.
+    """Refuse an output folder that would replace something this project did not write, and claim it.
 
     `path` may be new, or a folder this kind of command wrote before (its
     `marker` file says so; a run folder's meta.json must name a source of
     this project's), which atomic_dir replaces once the new one is complete.
     Anything else, a file, a link, `.`, a folder of runs or of the user's own
-    files, is refused with one line: called before any work starts.
+    files, is refused with one line: called before any work starts. The path
+    is then held by this process until atomic_dir has written it (another
+    command writing it meanwhile is refused), and the temporary folders of
+    killed writers of it are removed.
     """
     path = Path(path)
     if not os.path.lexists(path):
+        _claim(path)
         return path
     if path.is_symlink() or not path.is_dir() or not _ours(path, marker) or path.resolve() == Path.cwd().resolve():
         what = "a file" if path.is_file() and not path.is_symlink() else "a link" if path.is_symlink() else "a folder"
         raise InputError(f"{path}: exists and is {what} this command did not write (no {marker} of its own); "
                          "it is never replaced: choose another --out, or move it away yourself")
+    _claim(path)
     return path
 
 
@@ -111,8 +206,8 @@ def atomic_dir(path: str | Path, marker: str = RUN_MARKER) -> Iterator[Path]:
     replacement: nothing the user made is ever removed).
     """
     path = check_out(path, marker)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+    # The writer's pid in the name: a later writer removes the folder once that process is gone.
+    tmp = Path(tempfile.mkdtemp(prefix=_partial_prefix(path, os.getpid()), suffix=".partial", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
@@ -128,3 +223,5 @@ def atomic_dir(path: str | Path, marker: str = RUN_MARKER) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        _release(path)

@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.cli import atomic_file, run_main
+from twin.cli import atomic_file, release_claims, run_main
 from twin.errors import InputError
 from twin.params import default_path, read_toml, set_keys
 
@@ -337,8 +337,11 @@ def build_run(root: str, run: dict[str, Any], csv: bool = False) -> dict[str, An
         argv = ["--profile", run["wave"], "--axis", run["axis"], "--duration", repr(run["duration_s"]),
                 "--seed", str(run["seed"]), "--out", str(run_folder(root_p, run["index"])), "--quiet"]  # fmt: skip
         argv += parameter_files(run, Path(tmp))
-        with contextlib.redirect_stdout(io.StringIO()):
-            result = twin_run.run(argv, csv=csv)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                result = twin_run.run(argv, csv=csv)
+        finally:
+            release_claims()  # a failed run holds its folder no longer than it runs
     s, pose = result.imu_samples, result.pose
     if s is None:  # a streamed (long) run keeps no rows in memory; it wrote its CSV files
         pieces_from_folder(root_p, run)

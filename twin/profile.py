@@ -17,6 +17,7 @@ Run as a command: python -m twin.profile --help
 
 from __future__ import annotations
 
+import abc
 import argparse
 import dataclasses
 from dataclasses import dataclass, field
@@ -86,7 +87,7 @@ def table_times(duration_s: float) -> np.ndarray:
     return np.arange(table_rows(duration_s)) * TABLE_STEP_S
 
 
-class TableSource:
+class TableSource(abc.ABC):
     """A profile's table rows on demand, so that a long run never holds the whole table.
 
     rows(first, count) gives rows [first, first + count) (clipped to the
@@ -110,8 +111,9 @@ class TableSource:
     def whole(self) -> MotionProfile:
         return self.rows(0, self.n_rows)
 
+    @abc.abstractmethod
     def _rows(self, index: np.ndarray) -> MotionProfile:
-        raise NotImplementedError
+        """The rows at these table indices (consecutive, within the table)."""
 
 
 class InMemorySource(TableSource):
