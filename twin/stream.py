@@ -12,9 +12,10 @@ whatever the duration. The rows are the one-piece run's, byte for byte:
 - the chunks are the 10000-cycle pieces twin.run feeds the IMU model anyway
   (run.IMU_CHUNK_CYCLES), so the model makes the same calls and draws;
 - every other output is a per-row function of its row (a table row of its
-  index, profile.TableSource; np.interp of the reference; the ground-truth pose interpolated at an IMU sample time between
-  the two loop rows around it, the previous chunk's last row kept for the
-  samples that fall between chunks; the CSV text of a value).
+  index, profile.TableSource; np.interp of the reference; the ground-truth
+  pose interpolated at an IMU sample time between the two loop rows around
+  it, the previous chunk's last row kept for the samples that fall between
+  chunks; the CSV text of a value).
 
 Only the tracking metrics in meta.json are sums over the whole run; they are
 accumulated per chunk (math.fsum of chunk sums), equal to the one-piece
