@@ -156,3 +156,12 @@ def test_a_killed_writers_lock_and_partial_folder_are_cleaned_by_the_next(tmp_pa
     r = run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "r"], tmp_path)
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+@pytest.mark.parametrize("out", ["report.pdf/run", "report.pdf/deeper/run"])
+def test_an_out_under_a_file_is_refused_before_the_run(users_things, out):
+    before = snapshot(users_things)
+    r = run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", out], users_things)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "wrote" not in r.stdout
+    assert snapshot(users_things) == before

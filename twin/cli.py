@@ -146,7 +146,12 @@ def _claim(path: Path) -> None:
     if key in _CLAIMED:
         return
     lock = _lock_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if os.path.lexists(path.parent) and not path.parent.is_dir():
+        raise InputError(f"{path}: {path.parent} is not a folder")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"{path}: cannot make its folder ({e.strerror or e})") from None
     for _ in range(3):
         try:
             fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
@@ -163,6 +168,8 @@ def _claim(path: Path) -> None:
             with contextlib.suppress(FileNotFoundError):  # its writer is gone: a killed run's
                 lock.unlink()
             continue
+        except OSError as e:  # a read-only or missing place: said now, not after the whole run
+            raise InputError(f"{path}: cannot write there ({e.strerror or e})") from None
         with os.fdopen(fd, "w") as f:
             f.write(str(os.getpid()))
         _CLAIMED.add(key)
