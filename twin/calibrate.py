@@ -256,9 +256,10 @@ def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, m
         driver = SequenceController(controller, prof.angle_rad)
     if encoder_seed is None:
         encoder_seed, _ = np.random.SeedSequence(seed).spawn(2)
+    # The compiled loop where it builds: the Python loop's trace bit for bit (tests/test_fastloop.py), at half the cost.
     trace = simulate.run_loop(plant.build_model(axis, motor, mount), driver,
                               Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
-                              initial_angle_rad=float(prof.angle_rad[0]))
+                              initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
     return {"time_s": trace.time_s, "encoder_rad": trace.column("encoder_rad"),
             "rate_rad_s": trace.column("rate_rad_s"), "command": trace.column("command")}
 
