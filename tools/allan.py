@@ -20,7 +20,6 @@ sampled at 1 kHz phase-locked to the staircase (docs/design.md, Motor).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -30,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin import allan, imu  # noqa: E402
-from twin.cli import atomic_file, run_main  # noqa: E402
+from twin.cli import Parser, atomic_file, run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 from twin.params import default_path  # noqa: E402
 
@@ -86,12 +85,14 @@ def read_euroc_imu(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             header = f.readline().strip()
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file (expected a EuRoC imu data.csv)") from None
     if header != imu.EUROC_IMU_HEADER:
         raise InputError(f"{path}: line 1 is not the EuRoC imu header {imu.EUROC_IMU_HEADER!r}")
     try:
         table = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.float64, ndmin=2)
         stamps = np.loadtxt(path, delimiter=",", skiprows=1, usecols=0, dtype=np.int64, ndmin=1)
-    except ValueError as e:
+    except (ValueError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: {str(e).splitlines()[0]}") from None
     if table.shape[0] < MIN_SAMPLES:
         raise InputError(f"{path}: {table.shape[0]} samples; the Allan deviation needs at least {MIN_SAMPLES}")
@@ -336,7 +337,7 @@ def bandwidth_figure(path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="tools/allan.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/allan.py", description=__doc__.splitlines()[0])
     parser.add_argument("run", nargs="?", help="run folder (or its mav0/imu0/data.csv)")
     parser.add_argument("--out", default=None, help="output folder (default RUN/allan)")
     parser.add_argument("--params", default=None, help="IMU parameter file whose other values the fitted file keeps "

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from twin import identify
-from twin.cli import atomic_file, run_main
+from twin.cli import atomic_file, run_main, seed as seed_arg
 from twin.errors import InputError
 
 
@@ -42,7 +42,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--twin", choices=("pitch", "roll"),
                    help="instead of a run, simulate the twin's own open-loop 1-10 Hz, 20 s sweep "
                         "(10 kHz, logged at 1 kHz) in this orientation")
-    p.add_argument("--seed", type=int, default=0, help="encoder noise seed for --twin (default 0)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="encoder noise seed for --twin (default 0)")
     p.add_argument("--velocity", choices=identify.VELOCITY_SOURCES, default="auto",
                    help="velocity to fit: rate_rad_s, the differentiated encoder_rad, or auto "
                         "(rate_rad_s when every row has one; default)")

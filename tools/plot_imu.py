@@ -14,7 +14,6 @@ harmonics into an offset is shown on a synthetic input by
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 from twin import imu  # noqa: E402
-from twin.cli import run_main  # noqa: E402
+from twin.cli import Parser, run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 from twin.runs import read_meta  # noqa: E402
 
@@ -79,7 +78,7 @@ def bandwidth_runs() -> list[dict]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="tools/plot_imu.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/plot_imu.py", description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="*", help="run folders with mav0/imu0/data.csv")
     parser.add_argument("--out", help="PNG for the Fig. 12-like figure of the runs")
     parser.add_argument("--bandwidth", help="PNG for the bandwidth-setting figure (runs the twin)")

@@ -5,20 +5,19 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin import csvio, metrics  # noqa: E402
-from twin.cli import run_main  # noqa: E402
+from twin.cli import Parser, run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 from twin.runs import read_meta  # noqa: E402
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="tools/plot_tracking.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/plot_tracking.py", description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="run folders (twin or hardware)")
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--title", default="Tracking of the motion profile")

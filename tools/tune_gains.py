@@ -6,14 +6,13 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin import tuning  # noqa: E402
-from twin.cli import atomic_file, run_main  # noqa: E402
+from twin.cli import Parser, atomic_file, run_main  # noqa: E402
 from twin.controller import load_schedule  # noqa: E402
 from twin.params import default_path  # noqa: E402
 
@@ -35,7 +34,7 @@ def gains_toml(schedule: tuning.Schedule, table: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="tools/tune_gains.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/tune_gains.py", description=__doc__.splitlines()[0])
     parser.add_argument("--controller", default=str(default_path("controller")), help="file with the [schedule] table")
     parser.add_argument("--out", default=str(default_path("gains")), help="gains file to write")
     parser.add_argument("--plot-dir", default=None, help="folder for fig8_gains.png and fig9_complementary.png")

@@ -6,3 +6,31 @@ Each stage is a module of its own; the numerics import no I/O or plotting.
 """
 
 __version__ = "0.1.0"
+
+
+def _quiet_interrupt_while_starting() -> None:
+    """A command stopped by Ctrl-C while it is still importing (mujoco, numpy: a second or more) says one line.
+
+    Only for a command being started (``python -m twin.X``, whose sys.argv[0]
+    is "-m" while the module is found, or a tools/ script), never for a
+    library user's process; twin.cli.run_main puts Python's own handler back
+    as a command's main() begins, so that Ctrl-C there raises KeyboardInterrupt.
+    """
+    import os
+    import signal
+    import sys
+
+    argv0 = sys.argv[0] if sys.argv else ""
+    if argv0 != "-m" and os.path.basename(os.path.dirname(os.path.abspath(argv0))) != "tools":
+        return
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # someone chose another handler: theirs
+
+    def stop(signum, frame):
+        os.write(2, b"interrupted while starting; nothing was written\n")
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, stop)
+
+
+_quiet_interrupt_while_starting()

@@ -18,14 +18,50 @@ wall seconds; with the virtual device's --speed they pass faster. Without it,
 the capture ends when the profile ends (ST_DONE), on Ctrl-C, when the device
 goes silent, or when the port disconnects.
 
+--reconnect [SECONDS] (default 30): on a disconnect, wait for the same port
+path to come back (a loose cable, a board re-enumerating under its udev
+name), check that the device's seq and tick carry on, and go on writing the
+same raw file and run folder; meta.json's capture.reconnects lists each gap
+(port down, device time lost, frames lost). If the port does not come back
+within the wait, or the device restarted meanwhile, the capture ends as a
+cut-short one.
+
 Exit status: 0 done, 1 the device refused or did not answer, 2 bad input,
-3 cut short (disconnect or silence): the run folder then holds every frame
-received up to the last good one.
+3 cut short (disconnect, silence, or a device restarted during a reconnect):
+the run folder then holds every frame received up to the last good one.
+
+The raw capture file (TWINCAP2; all integers little-endian)::
+
+    magic        9 bytes   b"TWINCAP2\n"
+    header       one line  a JSON object (port, duration_s, profile, axis, seed, started_utc,
+                           host, protocol_version, label_synthetic), then b"\n"
+    records, each:
+      sync         4 bytes   9E 54 57 D3 (RECORD_SYNC)
+      direction    u8        0 DIR_RX bytes received, 1 DIR_TX frame sent, 2 DIR_NOTE a JSON note
+      length       u32       bytes of data
+      host_time_ns i64       host clock when the bytes arrived or left [ns since the epoch]
+      fields_crc   u32       CRC-32 (zlib.crc32) of direction, length and host_time_ns (13 bytes)
+      data         length bytes
+      record_crc   u32       CRC-32 of direction, length, host_time_ns and data
+
+The reader takes a record where the sync marker is and both CRCs check. A
+record whose fields_crc checks but whose data or record_crc run past the
+file's end was cut short (a killed process): it keeps the bytes it has (not
+checked: their CRC was never written), and the bytes missing are reported
+as a truncated frame. Anywhere else the bytes are damaged: the reader
+searches forward for the next sync marker whose record checks, and skips
+the bytes between as one damaged span (byte offsets, the records that began
+in it); meta.json lists each span ("damaged_span" faults), --from-raw still
+converts what was read, exit 0, with one warning line on stderr. The length
+is only trusted once fields_crc checks, so a damaged length cannot pass for
+a cut (which would lose the rest of the file). A damaged header line is bad
+input (exit 2). TWINCAP1 files (records ``direction u8 | length u32 |
+host_time_ns i64 | data``, no sync marker, no CRC) are still read, without
+any resynchronisation.
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
 import dataclasses
 import datetime
@@ -36,18 +72,30 @@ import struct
 import sys
 import threading
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from twin import hwrun, imu, runs
 from twin import protocol as P
-from twin.cli import check_out
+from twin.cli import Parser, check_out, seed as seed_arg
 from twin.errors import InputError
 from twin.link import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, DeviceClient, DeviceRefused, LinkError, open_port
 
-RAW_MAGIC = b"TWINCAP1\n"
-_RECORD = struct.Struct("<BIq")  # direction, byte count, host time [ns since the epoch]
+RAW_MAGIC = b"TWINCAP2\n"  # the format written: records with a sync marker and CRC-32s (the module docstring)
+RAW_MAGIC_V1 = b"TWINCAP1\n"  # the first format (no sync marker, no CRC), still read
+# Starts every TWINCAP2 record. Both end bytes are >= 0x80, which json.dumps (ASCII only) never
+# writes into a note; in random bytes it turns up once in 2**32 positions, and such a chance
+# hit is rejected by the record's CRCs.
+RECORD_SYNC = b"\x9eTW\xd3"
+_FIELDS = struct.Struct("<BIq")  # direction, byte count, host time [ns since the epoch]: a TWINCAP1 record's header
+_RECORD = struct.Struct("<4sBIqI")  # sync, the three fields, CRC-32 of the three fields' 13 bytes
+_RECORD_CRC = struct.Struct("<I")  # after the bytes: CRC-32 of the three fields' 13 bytes and the bytes
+HEADER_FIELD_TYPES = {  # what convert reads from a capture's header line; other fields are kept as they are
+    "port": (str,), "duration_s": (int, float), "profile": (str,), "axis": (str,), "seed": (int,),
+    "started_utc": (str,), "host": (str,), "protocol_version": (int,), "label_synthetic": (str,),
+}
 DIR_RX, DIR_TX, DIR_NOTE = 0, 1, 2
 FSYNC_EVERY_S = 1.0
 MAX_FAULT_EVENTS = 1000  # per capture, in meta.json; the counts are always complete
@@ -60,12 +108,13 @@ EXIT_CUT_SHORT = 3
 # ---- the raw capture file ------------------------------------------------------------------
 
 class RawWriter:
-    """Append-only capture file: magic line, JSON header line, then records.
+    """Append-only capture file: magic line, JSON header line, then records (TWINCAP2, the module docstring).
 
-    Each record is ``direction u8 | length u32 | host_time_ns i64 | bytes`` (little-endian):
-    DIR_RX bytes received, DIR_TX frames sent, DIR_NOTE a JSON note (the START
-    seq, the reason the capture ended). Written with one os.write per record
-    (no user-space buffer to lose) from the reader thread and the main thread.
+    Each record is ``sync | direction u8 | length u32 | host_time_ns i64 |
+    header CRC-32 | bytes | record CRC-32`` (little-endian): DIR_RX bytes
+    received, DIR_TX frames sent, DIR_NOTE a JSON note (the START seq, the
+    reason the capture ended). Written with one os.write per record (no
+    user-space buffer to lose) from the reader thread and the main thread.
     """
 
     def __init__(self, path: str | Path, header: dict):
@@ -92,7 +141,7 @@ class RawWriter:
         with self._lock:
             if self._fd < 0:
                 return
-            self._write_all(_RECORD.pack(direction, len(data), host_time_ns) + data)
+            self._write_all(pack_record(direction, data, host_time_ns))
             now = time.monotonic()
             if now - self._last_sync >= FSYNC_EVERY_S:
                 os.fsync(self._fd)
@@ -109,10 +158,62 @@ class RawWriter:
                 self._fd = -1
 
 
+def pack_record(direction: int, data: bytes, host_time_ns: int) -> bytes:
+    """One TWINCAP2 record: sync, fields, the fields' CRC-32, the bytes, the CRC-32 of fields and bytes."""
+    fields = _FIELDS.pack(direction, len(data), host_time_ns)
+    fields_crc = zlib.crc32(fields)
+    return (RECORD_SYNC + fields + _RECORD_CRC.pack(fields_crc) + data
+            + _RECORD_CRC.pack(zlib.crc32(data, fields_crc)))  # crc32(data, crc32(fields)) = crc32(fields + data)
+
+
+@dataclasses.dataclass(frozen=True)
+class DamagedSpan:
+    """Bytes of a capture file that hold no record that checks, skipped by the reader.
+
+    records_lost: the sync markers in the span, i.e. the records that began
+    there (a record whose own marker was damaged too is not counted).
+    after_host_time_ns: the host time of the last good record before the span
+    (None: the span starts at the first record).
+    next_record: the index, in the records read, of the first one after the span.
+    """
+
+    start_byte: int  # file offset of the first byte skipped
+    end_byte: int  # file offset of the first byte after the span: the next good record, or the file's end
+    records_lost: int
+    after_host_time_ns: int | None
+    next_record: int
+
+    @property
+    def bytes(self) -> int:
+        return self.end_byte - self.start_byte
+
+
+@dataclasses.dataclass(frozen=True)
+class RawCapture:
+    """A capture file as read: its header, the records that check, and what could not be read."""
+
+    header: dict
+    records: list[tuple[int, int, bytes]]  # (direction, host_time_ns, data)
+    cut_bytes: int  # bytes missing from a last record cut short at the file's end (a killed process)
+    damaged: list[DamagedSpan]  # always empty for TWINCAP1, which has nothing to check a record with
+    format: str  # "TWINCAP2" or "TWINCAP1"
+
+
 def read_raw(path: str | Path) -> tuple[dict, list[tuple[int, int, bytes]], int]:
     """A capture file: (header, records as (direction, host_time_ns, data), bytes of a cut-off last record).
 
-    A last record cut short (the process was killed mid-write) keeps the bytes it has.
+    The damaged spans skipped are in read_capture's answer only: convert uses that.
+    """
+    c = read_capture(path)
+    return c.header, c.records, c.cut_bytes
+
+
+def read_capture(path: str | Path) -> RawCapture:
+    """Read a capture file (TWINCAP2, or the older TWINCAP1), skipping and listing damaged spans.
+
+    A last record cut short (the process was killed mid-write) keeps the bytes
+    it has. A header line that is not a JSON object of the expected field
+    types is InputError: nothing in the file can be trusted to say what it is.
     """
     path = Path(path)
     try:
@@ -121,23 +222,117 @@ def read_raw(path: str | Path) -> tuple[dict, list[tuple[int, int, bytes]], int]
         raise InputError(f"{path}: no such capture file") from None
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    if not blob.startswith(RAW_MAGIC):
-        raise InputError(f"{path}: not a capture file (it does not start with {RAW_MAGIC!r})")
-    end = blob.find(b"\n", len(RAW_MAGIC))
+    magic = blob[: len(RAW_MAGIC)]
+    if magic not in (RAW_MAGIC, RAW_MAGIC_V1):
+        raise InputError(f"{path}: not a capture file (it does not start with {RAW_MAGIC!r} or {RAW_MAGIC_V1!r})")
+    end = blob.find(b"\n", len(magic))
+    if end < 0:
+        raise InputError(f"{path}: damaged capture header (no end of line after the JSON header)")
+    header = _parse_header(path, blob[len(magic) : end])
+    if magic == RAW_MAGIC_V1:
+        records, cut = _records_v1(blob, end + 1)
+        return RawCapture(header, records, cut, [], "TWINCAP1")
+    records, cut, damaged = _records_v2(blob, end + 1)
+    return RawCapture(header, records, cut, damaged, "TWINCAP2")
+
+
+def _parse_header(path: Path, line: bytes) -> dict:
     try:
-        header = json.loads(blob[len(RAW_MAGIC) : end])
-    except (ValueError, UnicodeDecodeError):
-        raise InputError(f"{path}: damaged capture header") from None
-    records = []
-    pos, n, cut = end + 1, len(blob), 0
-    while pos + _RECORD.size <= n:
-        direction, length, t_ns = _RECORD.unpack_from(blob, pos)
-        data = blob[pos + _RECORD.size : pos + _RECORD.size + length]
+        header = json.loads(line)
+    except (ValueError, RecursionError):  # UnicodeDecodeError is a ValueError; RecursionError: [[[[... nested too deep
+        raise InputError(f"{path}: damaged capture header (not JSON)") from None
+    if not isinstance(header, dict):
+        raise InputError(f"{path}: damaged capture header (a JSON {type(header).__name__}, not an object)")
+    for name, types in HEADER_FIELD_TYPES.items():
+        value = header.get(name)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, types)):
+            raise InputError(f"{path}: damaged capture header (field {name!r} is {value!r}, "
+                             f"not {' or '.join(t.__name__ for t in types)})")
+    duration_s = header.get("duration_s")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise InputError(f"{path}: damaged capture header (duration_s {duration_s!r} is not a positive number of seconds)")
+    return header
+
+
+def _records_v1(blob: bytes, pos: int) -> tuple[list, int]:
+    """TWINCAP1: ``direction u8 | length u32 | host_time_ns i64 | bytes``, nothing to check them with."""
+    records, n, cut = [], len(blob), 0
+    while pos + _FIELDS.size <= n:
+        direction, length, t_ns = _FIELDS.unpack_from(blob, pos)
+        data = blob[pos + _FIELDS.size : pos + _FIELDS.size + length]
         if len(data) < length:
             cut = length - len(data)
         records.append((direction, t_ns, data))
-        pos += _RECORD.size + length
-    return header, records, cut
+        pos += _FIELDS.size + length
+    return records, cut
+
+
+def _records_v2(blob: bytes, pos: int) -> tuple[list, int, list[DamagedSpan]]:
+    """TWINCAP2's records from `pos`: (records, cut bytes, damaged spans).
+
+    At a record's start, take it if its sync marker and both CRC-32s check.
+    A record whose header checks but whose bytes run past the file's end was
+    cut short (a killed process): keep the bytes it has and stop. A header
+    that checks is needed for that, so a damaged length is never taken for a
+    cut (it would swallow the rest of the file). Otherwise the bytes are
+    damaged: search forward for the next sync marker whose record checks,
+    and list the bytes skipped as one span. Fewer bytes than a record header
+    at the end, starting as a marker does, are a header cut short: dropped,
+    as they hold no data.
+    """
+    records: list = []
+    damaged: list[DamagedSpan] = []
+    n, cut = len(blob), 0
+    span_start: int | None = None
+    last_t_ns: int | None = None
+    while pos < n:
+        got = _record_at(blob, pos)
+        if got is None:  # not a record that checks: damaged from here to the next one that does
+            if span_start is None:
+                span_start = pos
+            nxt = blob.find(RECORD_SYNC, pos + 1)
+            pos = n if nxt < 0 else nxt
+            continue
+        if span_start is not None:
+            damaged.append(DamagedSpan(span_start, pos, blob.count(RECORD_SYNC, span_start, pos), last_t_ns,
+                                       len(records)))
+            span_start = None
+        direction, t_ns, data, next_pos, missing = got
+        if direction is not None:
+            records.append((direction, t_ns, data))
+            last_t_ns = t_ns
+        cut = missing
+        pos = next_pos
+    if span_start is not None:
+        damaged.append(DamagedSpan(span_start, n, blob.count(RECORD_SYNC, span_start, n), last_t_ns, len(records)))
+    return records, cut, damaged
+
+
+def _record_at(blob: bytes, pos: int):
+    """The record at `pos` if it checks: (direction, host_time_ns, data, next position, bytes cut), else None.
+
+    direction is None for a record header cut short at the file's end.
+    """
+    n = len(blob)
+    if n - pos < _RECORD.size:
+        tail = blob[pos:]
+        if RECORD_SYNC.startswith(tail[: len(RECORD_SYNC)]):  # the start of a header the process was killed writing
+            return None, 0, b"", n, 0
+        return None
+    sync, direction, length, t_ns, fields_crc = _RECORD.unpack_from(blob, pos)
+    if sync != RECORD_SYNC:
+        return None
+    data_at = pos + _RECORD.size
+    if zlib.crc32(blob[pos + len(RECORD_SYNC) : data_at - _RECORD_CRC.size]) != fields_crc:
+        return None
+    data_end = data_at + length
+    if data_end + _RECORD_CRC.size > n:  # cut short: the header checks, the bytes run past the file's end
+        data = blob[data_at:data_end]
+        return direction, t_ns, data, n, length - len(data)
+    data = blob[data_at:data_end]
+    if _RECORD_CRC.unpack_from(blob, data_end)[0] != zlib.crc32(data, fields_crc):
+        return None
+    return direction, t_ns, data, data_end + _RECORD_CRC.size, 0
 
 
 # ---- what the stream says ------------------------------------------------------------------------
@@ -311,23 +506,42 @@ class LinkStats:
             self.finished = True
 
 
-def analyse(header: dict, records: list, duration_s: float | None = None) -> tuple[LinkStats, int]:
-    """Decode a capture's records again: (LinkStats, bytes of an unfinished frame at the end)."""
+def analyse(header: dict, records: list, duration_s: float | None = None,
+            breaks: set[int] | frozenset[int] = frozenset()) -> tuple[LinkStats, int]:
+    """Decode a capture's records again: (LinkStats, bytes of an unfinished frame at the end).
+
+    breaks: indices of the records that follow a damaged span (DamagedSpan.next_record).
+    The frame the decoder holds there cannot go on after the span (its next
+    bytes were lost, unless the records lost carried none), so it ends there,
+    one bad frame, and the next frame decodes on its own instead of joining it.
+    """
     stats = LinkStats(duration_s if duration_s is not None else header.get("duration_s"))
     decoder = P.StreamDecoder()
-    for direction, t_ns, data in records:
+    offset = 0  # stream bytes fed to the decoders before this one: error offsets stay the stream's
+    last_rx_ns = 0
+    for i, (direction, t_ns, data) in enumerate(records):
+        if i in breaks:
+            fed = decoder.bytes_fed
+            # The 0x00 ends the frame held (whole if the span lost only its terminator); it is no stream byte.
+            for item in decoder.feed(P.TERMINATOR) if decoder.pending_bytes else ():
+                if isinstance(item, P.ProtocolError):
+                    item.offset += offset
+                    stats.add_error(item, last_rx_ns)
+                else:
+                    stats.add_frame(item, last_rx_ns)
+            offset += fed
+            decoder = P.StreamDecoder()
         if direction == DIR_NOTE:
-            try:
-                note = json.loads(data)
-            except (ValueError, UnicodeDecodeError):
-                continue
-            if "start_seq" in note:
-                stats.arm_on(int(note["start_seq"]))
+            seq = _note(data).get("start_seq")
+            if isinstance(seq, int) and not isinstance(seq, bool):
+                stats.arm_on(seq)
             continue
         if direction != DIR_RX:
             continue
+        last_rx_ns = t_ns
         for item in decoder.feed(data):
             if isinstance(item, P.ProtocolError):
+                item.offset += offset
                 stats.add_error(item, t_ns)
             else:
                 stats.add_frame(item, t_ns)
@@ -339,11 +553,17 @@ def notes(records: list) -> dict:
     out: dict = {}
     for direction, _, data in records:
         if direction == DIR_NOTE:
-            try:
-                out.update(json.loads(data))
-            except (ValueError, UnicodeDecodeError):
-                pass
+            out.update(_note(data))
     return out
+
+
+def _note(data: bytes) -> dict:
+    """A note record's JSON object; {} for one that is not (a TWINCAP1 file's damaged record)."""
+    try:
+        note = json.loads(data)
+    except (ValueError, RecursionError):
+        return {}
+    return note if isinstance(note, dict) else {}
 
 
 def estimate_drift_ppm(host_s: np.ndarray, device_s: np.ndarray) -> float | None:
@@ -381,8 +601,12 @@ def estimate_drift_ppm(host_s: np.ndarray, device_s: np.ndarray) -> float | None
 
 def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cut_bytes: int, profile=None,
               imu_params: imu.ImuParams | None = None, axis: str = "pitch", T_BS: np.ndarray | None = None,
-              drift_limit_ppm: float = 1000.0):
-    """The run folder's content from an analysed capture: (meta, trace, telemetry, imu_log, profile columns)."""
+              drift_limit_ppm: float = 1000.0, damaged: list[DamagedSpan] | None = None,
+              raw_format: str = "TWINCAP2"):
+    """The run folder's content from an analysed capture: (meta, trace, telemetry, imu_log, profile columns).
+
+    damaged: the spans of the capture file that read_capture skipped, each a "damaged_span" fault.
+    """
     rate = stats.control_rate_hz
     rows = stats.rows
     cols = list(zip(*rows)) if rows else [()] * 14
@@ -433,6 +657,11 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
     end = end_notes.get("end", "unknown (no end note: the capture process was killed?)")
     if tail_bytes or cut_bytes:
         stats._fault("truncated_frame", int(host_ns[-1]) if rows else 0, bytes=tail_bytes + cut_bytes)
+    damaged = damaged or []
+    for span in damaged:  # host_time_s: where the last good record before the span was written
+        t_ns = span.after_host_time_ns if span.after_host_time_ns is not None else (stats.first_host_ns or 0)
+        stats._fault("damaged_span", t_ns, start_byte=span.start_byte, end_byte=span.end_byte, bytes=span.bytes,
+                     records_lost=span.records_lost)
     if end == "disconnected":
         stats._fault("disconnect", int(host_ns[-1]) if rows else 0, detail=end_notes.get("detail", ""),
                      last_good_seq=int(seq[-1]) if rows else None)
@@ -458,10 +687,16 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
         "time_jumps": stats.time_jumps,
         "device_overflows": stats.device_overflows,
         "truncated_tail_bytes": tail_bytes + cut_bytes,
+        "raw_format": raw_format,
+        # The capture file's bytes that held no record that checks (each span listed in faults, "damaged_span").
+        "damaged_spans": len(damaged),
+        "damaged_bytes": sum(span.bytes for span in damaged),
+        "damaged_records_lost": sum(span.records_lost for span in damaged),
         # time_s = corrected tick / rate: the controller's cycle clock, the twin's (twin/runs.py).
         "clock": {"drift_ppm": None if drift is None else round(drift, 1), "time_scale": time_scale,
                   "drift_limit_ppm": drift_limit_ppm, "time_base": runs.TIME_BASE_DEVICE_CYCLES},
         "retries": end_notes.get("retries"),
+        "reconnects": reconnect_gaps(stats, records),  # capture --reconnect's gaps (also "reconnect" faults)
         "last_good_seq": int(seq[-1]) if rows else None,
         "imu_samples": int(fresh.sum()),
     }
@@ -519,14 +754,16 @@ def convert(raw_path: str | Path, out: str | Path, duration_s: float | None = No
 
     label_synthetic: --label-synthetic's text, in place of the one the capture's header holds.
     """
-    header, records, cut = read_raw(raw_path)
+    raw = read_capture(raw_path)
+    header, records, cut = raw.header, raw.records, raw.cut_bytes
     if label_synthetic is not None:
         header = {**header, "label_synthetic": label_synthetic}
-    stats, tail = analyse(header, records, duration_s)
+    stats, tail = analyse(header, records, duration_s, breaks={span.next_record for span in raw.damaged})
     axis = axis or header.get("axis") or "pitch"
     meta, trace, telemetry, imu_log, profile_columns = build_run(
         stats, header, records, tail, cut, profile=profile, imu_params=imu.load_imu(imu_params_path), axis=axis,
-        T_BS=hwrun.nominal_T_BS(axis, mount_path), drift_limit_ppm=drift_limit_ppm)
+        T_BS=hwrun.nominal_T_BS(axis, mount_path), drift_limit_ppm=drift_limit_ppm, damaged=raw.damaged,
+        raw_format=raw.format)
     hwrun.write_hardware_run(out, meta, trace, profile_columns, telemetry, imu_log, copy_files={"raw.cap": Path(raw_path)})
     return meta, stats
 
@@ -534,7 +771,7 @@ def convert(raw_path: str | Path, out: str | Path, duration_s: float | None = No
 # ---- command line -------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="tools/capture.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/capture.py", description=__doc__.splitlines()[0])
     parser.add_argument("--port", default=None, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
     parser.add_argument("--out", required=True, help="run folder to write")
     parser.add_argument("--duration", type=float, default=None, help="device seconds of telemetry to keep (default: until the run ends)")
@@ -543,10 +780,13 @@ def parse_args(argv):
     parser.add_argument("--profile", default=None, help="the profile uploaded (as for tools/upload.py), for reference_rad, target_rad and profile.csv")
     parser.add_argument("--axis", default="pitch", help="pitch or roll: the profile's axis and the IMU mounting (default pitch)")
     parser.add_argument("--profile-duration", type=float, default=None, help="seconds of a named profile (as upload's --duration)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of a named irregular profile (default 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of a named irregular profile (default 0)")
     parser.add_argument("--raw", default=None, help="raw capture file (default OUT.cap beside the run folder)")
     parser.add_argument("--from-raw", default=None, help="convert this capture file instead of capturing")
     parser.add_argument("--idle-timeout", type=float, default=5.0, help="end when nothing arrives for this many seconds (default 5)")
+    parser.add_argument("--reconnect", type=float, nargs="?", const=RECONNECT_DEFAULT_S, default=None, metavar="SECONDS",
+                        help="on a disconnect, wait up to SECONDS (default %(const)g) for the port to come back, "
+                             "and go on with the same run; without it a disconnect ends the capture")
     parser.add_argument("--drift-limit-ppm", type=float, default=1000.0, help="report a clock-drift fault beyond this (default 1000)")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, help=f"seconds to wait for each reply (default {DEFAULT_TIMEOUT_S})")
     parser.add_argument("--retries", type=int, default=DEFAULT_RETRIES, help=f"resends of an unanswered command (default {DEFAULT_RETRIES})")
@@ -605,6 +845,137 @@ def check_args(a) -> None:
         raise InputError("give --port PORT to capture, or --from-raw FILE to convert")
     if a.loop and not a.start:
         raise InputError("--loop needs --start")
+    if a.reconnect is not None and not (math.isfinite(a.reconnect) and a.reconnect > 0):
+        raise InputError(f"--reconnect must be a positive number of seconds, got {a.reconnect}")
+
+
+# ---- reconnecting (capture --reconnect) ---------------------------------------------------------
+
+# A board reset re-enumerates in 1-3 s (USB reset, CDC descriptors, udev's rule); a cable pulled and pushed back
+# in by hand takes a few seconds more. 30 s covers both with room, and is short enough that a rig really gone
+# ends the capture while someone is still watching it.
+RECONNECT_DEFAULT_S = 30.0
+RECONNECT_POLL_S = 0.05  # between tries to reopen the port: a re-enumerated port is back ~50 ms sooner, for no load
+
+
+def _utc(host_ns: int) -> str:
+    return datetime.datetime.fromtimestamp(host_ns / 1e9, datetime.UTC).isoformat(timespec="milliseconds")
+
+
+def wait_for_port(url: str, wait_s: float):
+    """Reopen the port as soon as its path is back (a re-enumerated USB port, a re-pointed link); None after wait_s.
+
+    The port's input buffer is kept: what waits in it was sent after the
+    reconnection, and belongs to the run.
+    """
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return open_port(url)
+        except InputError:  # not there yet (no such file), or udev not done with it (permission, busy)
+            pass
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(RECONNECT_POLL_S)
+
+
+class Resync:
+    """Checks that the telemetry after a reconnection continues the run the device was streaming before it.
+
+    It stands between the link and LinkStats (the client's on_frame). After
+    expect(), the first telemetry frame must carry the same seq numbering and
+    tick counter (LinkStats finds no seq restart, duplicate or time jump at
+    it: the frames of the gap are counted lost, and the device's clock ran on
+    through it); a device that reset while away (a new seq, its tick from 0)
+    breaks the run, and the capture ends there.
+    """
+
+    def __init__(self, stats: LinkStats):
+        self.stats = stats
+        self.waiting = False
+        self.broken: str | None = None
+        self._marks = (0, 0, 0)
+
+    def expect(self) -> None:
+        s = self.stats
+        self.waiting = True
+        self._marks = (s.seq_restarts, s.duplicates, s.time_jumps)
+
+    def frame(self, frame: P.Frame, host_ns: int) -> None:
+        s = self.stats
+        s.add_frame(frame, host_ns)
+        if not self.waiting or type(frame.message) is not P.Telemetry:
+            return
+        self.waiting = False
+        restarts, duplicates, jumps = (n - m for n, m in zip((s.seq_restarts, s.duplicates, s.time_jumps), self._marks))
+        if restarts or duplicates or jumps:
+            self.broken = (f"the device's seq or tick did not continue across the gap (seq restarts {restarts}, "
+                           f"duplicates {duplicates}, time jumps {jumps}): it restarted, this is not the same run")
+
+
+def reconnect_gaps(stats: LinkStats, records: list) -> list[dict]:
+    """meta.json's capture.reconnects: each gap capture --reconnect bridged, from the file's notes and frames.
+
+    A gap runs from the "lost" note (the host saw the port go) to the
+    "reopened" note (it opened it again). Around it: the last telemetry
+    frame received before and the first after. frames_lost counts the seq
+    numbers between them (every device frame takes one, so the frames the
+    device produced while the link was down); device_gap_s is their time
+    apart on the device's clock. Each gap is also a "reconnect" fault.
+    """
+    gaps: list[dict] = []
+    conn_of: dict[int, int] = {}  # an RX record's host time -> the connection it came on (0: before any reconnection)
+    conn = 0
+    for direction, t_ns, data in records:
+        if direction == DIR_RX:
+            conn_of.setdefault(t_ns, conn)
+            continue
+        if direction != DIR_NOTE:
+            continue
+        try:
+            note = json.loads(data)
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            continue
+        event = note.get("reconnect") if isinstance(note, dict) else None
+        if not isinstance(event, dict):
+            continue
+        if event.get("event") == "lost":
+            gaps.append({"lost_ns": t_ns, "detail": event.get("detail"), "reopened_ns": None})
+        elif event.get("event") == "reopened" and gaps and gaps[-1]["reopened_ns"] is None:
+            gaps[-1]["reopened_ns"] = t_ns
+            conn += 1
+    if not gaps:
+        return []
+    first: dict[int, int] = {}
+    last: dict[int, int] = {}
+    for i, row in enumerate(stats.rows):
+        c = conn_of.get(row[-1])  # a row's last field: the host time of the bytes that completed it
+        if c is not None:
+            first.setdefault(c, i)
+            last[c] = i
+    rate = stats.control_rate_hz
+    out = []
+    for k, g in enumerate(gaps):
+        back = g["reopened_ns"]
+        entry = {"port_lost_utc": _utc(g["lost_ns"]), "port_back_utc": _utc(back) if back is not None else None,
+                 "port_down_s": round((back - g["lost_ns"]) / 1e9, 6) if back is not None else None,
+                 "detail": g["detail"]}
+        before = max((i for c, i in last.items() if c <= k), default=None)
+        after = first.get(k + 1) if back is not None else None
+        rb = stats.rows[before] if before is not None else None
+        ra = stats.rows[after] if after is not None else None
+        entry.update({
+            "last_seq_before": rb[0] if rb else None, "first_seq_after": ra[0] if ra else None,
+            # the trace's time base (corrected ticks / rate)
+            "device_time_before_s": rb[2] / rate if rb else None, "device_time_after_s": ra[2] / rate if ra else None,
+            "device_gap_s": round((ra[2] - rb[2]) / rate, 6) if rb and ra else None,
+            "host_gap_s": round((ra[-1] - rb[-1]) / 1e9, 6) if rb and ra else None,  # last bytes before to first after
+            # None: no telemetry on one side (the port dropped again before any came, or the capture ended)
+            "frames_lost": P.seq_diff(ra[0], rb[0]) - 1 if rb and ra else None,
+        })
+        out.append(entry)
+        stats._fault("reconnect", g["lost_ns"], port_down_s=entry["port_down_s"], frames_lost=entry["frames_lost"])
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -632,11 +1003,18 @@ def main(argv: list[str] | None = None) -> int:
               "host": "twin.capture", "protocol_version": P.PROTOCOL_VERSION, "label_synthetic": a.label_synthetic}
     writer = RawWriter(raw_path, header)
     stats = LinkStats(a.duration)
-    client = DeviceClient(port, on_raw=lambda d, t: writer.write(DIR_RX, d, t), on_frame=stats.add_frame,
-                          on_error=stats.add_error, timeout_s=a.timeout, retries=a.retries)
-    client.on_sent = lambda f, t: writer.write(DIR_TX, f, t)
+    resync = Resync(stats)
+
+    def connect(port):
+        c = DeviceClient(port, on_raw=lambda d, t: writer.write(DIR_RX, d, t), on_frame=resync.frame,
+                         on_error=stats.add_error, timeout_s=a.timeout, retries=a.retries)
+        c.on_sent = lambda f, t: writer.write(DIR_TX, f, t)
+        return c
+
+    client = connect(port)
     progress = Progress(a.quiet)
     end, detail, started, code = "duration", "", False, 0
+    retries_before = 0  # resends on the connections before this one
     try:
         try:
             client.info()
@@ -657,6 +1035,27 @@ def main(argv: list[str] | None = None) -> int:
             progress.show(stats)
             if not client.connected:
                 end, detail, code = "disconnected", str(client.protocol.lost_reason or "port closed"), EXIT_CUT_SHORT
+                if a.reconnect is None:
+                    break
+                # The same port path, polled until it is back; the frames after the gap continue the run.
+                writer.note(reconnect={"event": "lost", "detail": detail})
+                client.close()
+                if not a.quiet:
+                    print(f"\ncapture: the port went away ({detail}); waiting up to {a.reconnect:g} s for it",
+                          file=sys.stderr, flush=True)
+                back = wait_for_port(a.port, a.reconnect)
+                if back is None:
+                    writer.note(reconnect={"event": "gave_up", "waited_s": a.reconnect})
+                    detail += f"; the port did not come back within {a.reconnect:g} s"
+                    break
+                writer.note(reconnect={"event": "reopened"})
+                retries_before += client.retries_used
+                resync.expect()
+                client = connect(back)
+                end, detail, code = "duration", "", 0
+                continue
+            if resync.broken:
+                end, detail, code = "device_restarted", resync.broken, EXIT_CUT_SHORT
                 break
             if stats.complete:
                 end = "duration"
@@ -677,7 +1076,7 @@ def main(argv: list[str] | None = None) -> int:
                 client.stop()
             except LinkError:
                 pass
-        retries = client.retries_used
+        retries = retries_before + client.retries_used
         client.close()
         writer.note(end=end, detail=detail, retries=retries)
         writer.close()
@@ -694,8 +1093,16 @@ def main(argv: list[str] | None = None) -> int:
               f"good one (seq {meta['capture']['last_good_seq']})", file=sys.stderr)
     elif end == "silent":
         print(f"capture: the device went silent ({detail}); {out} holds what was received", file=sys.stderr)
+    elif end == "device_restarted":
+        print(f"capture: {detail}; {out} holds what was received", file=sys.stderr)
     elif code == EXIT_DEVICE:
         print(f"capture: {detail}", file=sys.stderr)
+    for g in meta["capture"].get("reconnects") or []:
+        if g["port_back_utc"] is None:
+            continue  # the one that did not come back: said above
+        lost = "?" if g["frames_lost"] is None else g["frames_lost"]
+        print(f"capture: reconnected after {g['port_down_s']} s without the port; {lost} frames lost "
+              f"({g['device_gap_s']} s of device time)", file=sys.stderr)
     return code
 
 
@@ -713,6 +1120,13 @@ def report(out: Path, meta: dict) -> None:
     drift = c["clock"]["drift_ppm"]
     if drift is not None:
         print(f"device clock against the host: {drift:+.0f} ppm")
+    if c.get("damaged_spans"):
+        spans = [f for f in meta["faults"] if f["kind"] == "damaged_span"]
+        shown = ", ".join(f"{f['start_byte']}-{f['end_byte']}" for f in spans[:3]) + (", ..." if len(spans) > 3 else "")
+        what = (f"{c['damaged_spans']} damaged span(s) of the raw file, {c['damaged_bytes']} bytes "
+                f"({c['damaged_records_lost']} records) skipped")
+        print(f"raw file damage: {what}, at bytes {shown}; every record that checks was kept")
+        print(f"capture: warning: {what}; the rest was read (meta.json lists the spans)", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -6,10 +6,12 @@ never a traceback, and never leaves a half-written output behind (docs/design.md
 
 from __future__ import annotations
 
+import argparse
 import atexit
 import contextlib
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import threading
@@ -24,10 +26,13 @@ EXIT_BAD_INPUT = 2
 
 def run_main(main: Callable[[list[str] | None], int | None], argv: list[str] | None = None) -> int:
     """Run a command's main(), mapping InputError to one line and exit 2."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # twin/__init__.py's start-up handler ends here
     try:
         return int(main(argv) or 0)
     except InputError as e:
-        prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "twin"
+        script = Path(sys.argv[0]) if sys.argv and sys.argv[0] else Path("twin")
+        prog = f"twin.{script.parent.name}" if script.name == "__main__.py" else script.name  # python -m twin.filters
         print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
@@ -35,6 +40,24 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: list[str] | N
         return 130
     finally:
         release_claims()  # a command that stopped early holds no output's lock
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one InputError line (exit 2 through run_main) like every other bad input."""
+
+    def error(self, message: str):
+        raise InputError(f"{message} (see --help)")
+
+
+def seed(text: str) -> int:
+    """An argparse type: a seed is a whole number >= 0 (numpy's SeedSequence takes no negative entropy)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number >= 0, got {value}")
+    return value
 
 
 @contextlib.contextmanager
@@ -201,6 +224,23 @@ def check_out(path: str | Path, marker: str = RUN_MARKER) -> Path:
                          "it is never replaced: choose another --out, or move it away yourself")
     _claim(path)
     return path
+
+
+def _gb(n_bytes: float) -> str:
+    return f"{n_bytes / 1e9:.3g} GB"
+
+
+def check_space(path: str | Path, bytes_needed: float, what: str) -> None:
+    """Refuse, before any work, an output that cannot fit in the free space where `path` goes."""
+    place = Path(path).absolute().parent
+    while not place.exists() and place != place.parent:
+        place = place.parent
+    try:
+        free = shutil.disk_usage(place).free
+    except OSError:
+        return  # nothing to measure it against: the write itself will say
+    if bytes_needed > free:
+        raise InputError(f"{path}: {what} would write about {_gb(bytes_needed)}, more than the {_gb(free)} free in {place}")
 
 
 @contextlib.contextmanager

@@ -30,7 +30,6 @@ assets/params/compare.toml.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -39,21 +38,14 @@ import numpy as np
 
 from twin import alignment, comparison, rundata, runs
 from twin import view as viewer
-from twin.cli import atomic_dir, check_out
+from twin.cli import Parser, atomic_dir, check_out
 from twin.errors import InputError
 
 COMPARE_MARKER = "metrics.json"  # what makes a folder a comparison this command wrote (check_out)
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse whose usage errors are one InputError line like every other bad input."""
-
-    def error(self, message: str):
-        raise InputError(f"{message} (see --help)")
-
-
 def parse_args(argv):
-    p = _Parser(prog="python -m twin.compare", description=__doc__.splitlines()[0])
+    p = Parser(prog="python -m twin.compare", description=__doc__.splitlines()[0])
     p.add_argument("run_a", metavar="HW_RUN", help="the run judged (hardware, or any run folder)")
     p.add_argument("run_b", metavar="TWIN_RUN", help="the reference run (twin, or any run folder)")
     p.add_argument("--out", default=None, help="output folder (default runs/compare_A_vs_B)")

@@ -48,10 +48,10 @@ hive_partitioning=True)``; a filter on split reads only that folder.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
+import multiprocessing
 import os
 import re
 import shutil
@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.cli import atomic_file, release_claims, run_main
+from twin.cli import Parser, atomic_file, release_claims, run_main
 from twin.errors import InputError
 from twin.params import default_path, read_toml, set_keys
 
@@ -103,7 +103,7 @@ def load_config(path: str | Path | None = None) -> dict[str, Any]:
                 raise InputError(f"{where}: must be true or false")
             out[key] = value
         elif key == "split":
-            if set(value) != set(SPLITS) or any(not isinstance(v, (int, float)) or v < 0 for v in value.values()):
+            if not isinstance(value, dict) or set(value) != set(SPLITS) or any(not isinstance(v, (int, float)) or v < 0 for v in value.values()):
                 raise InputError(f"{where}: needs train, validation and test fractions >= 0")
             if abs(sum(value.values()) - 1.0) > 1e-9:
                 raise InputError(f"{where}: the fractions must add up to 1")
@@ -358,8 +358,13 @@ def _exit_with_parent(parent_pid: int) -> None:
     """Worker initializer: end this worker when the build that started it is gone (killed, say).
 
     A process pool's workers otherwise wait for work forever once their parent dies.
+    Ctrl-C is the parent's to handle: a worker that took it would report the
+    interrupt as its run's result and go on to the next run.
     """
+    import signal
     import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -407,10 +412,20 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]],
     if executor == "local":
         if not todo:
             return
-        with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),))
+        try:
             futures = [pool.submit(build_run, str(root), r, csv) for r in todo]
             for fut in as_completed(futures):
                 yield fut.result()
+        except BaseException:  # a failed run or Ctrl-C: no further run starts, the ones under way are stopped
+            pool.shutdown(wait=False, cancel_futures=True)
+            workers_left = multiprocessing.active_children()
+            for worker in workers_left:
+                worker.terminate()  # its partial run folder is removed by the next build (twin.cli)
+            for worker in workers_left:
+                worker.join(5.0)
+            raise
+        pool.shutdown()
         return
     import ray
 
@@ -444,16 +459,49 @@ def place_pieces(root: Path, runs: list[dict[str, Any]]) -> Path:
 def check_root(root: Path, cfg: dict[str, Any]) -> None:
     """Refuse an output folder that holds something else or another dataset."""
     marker = root / "dataset.json"
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: exists and is not a folder; choose a new folder")
     if marker.exists():
-        old = json.loads(marker.read_text())
-        if old.get("config") != cfg:
+        try:
+            old = json.loads(marker.read_text())
+        except (OSError, ValueError) as e:
+            raise InputError(f"{root}: its dataset.json cannot be read ({e}); choose a new folder") from None
+        # A dataset that holds no run yet (its first build failed or was stopped) takes the new configuration.
+        if not isinstance(old, dict) or (old.get("config") != cfg and built_runs(root)):
             raise InputError(f"{root}: holds another dataset (its dataset.json has another configuration or seed)")
     elif root.exists() and any(p.name not in ("runs", *TABLES) and not p.name.startswith(".") for p in root.iterdir()):
         raise InputError(f"{root}: not empty and not a dataset; choose a new folder")
 
 
+def built_runs(root: Path) -> list[int]:
+    """The indices of the run folders already complete under root/runs."""
+    return sorted(int(p.name[4:]) for p in (root / "runs").glob("run_[0-9]*") if (p / "meta.json").exists())
+
+
+def _remove_if_empty(root: Path, keep_root: bool) -> None:
+    """Take back what a first build made when it made no run: dataset.json, the stopped runs' locks and
+    partial folders, and the folders left empty (nothing else is touched)."""
+    if built_runs(root):
+        return
+    (root / "dataset.json").unlink(missing_ok=True)
+    for leftover in root.glob(".params.*"):  # the parameter files of the runs stopped (build_run)
+        shutil.rmtree(leftover, ignore_errors=True)
+    for leftover in (root / "runs").glob(".run_*"):  # twin.cli's .NAME.lock and .NAME.PID.xxx.partial of the runs stopped
+        if leftover.is_dir() and leftover.name.endswith(".partial"):
+            shutil.rmtree(leftover, ignore_errors=True)
+        elif leftover.name.endswith(".lock"):
+            leftover.unlink(missing_ok=True)
+    for sub in (*TABLES, "runs"):
+        for d in sorted((root / sub).glob("**/"), key=lambda p: len(p.parts), reverse=True):
+            with contextlib.suppress(OSError):  # only empty folders go
+                d.rmdir()
+    if not keep_root:
+        with contextlib.suppress(OSError):
+            root.rmdir()
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m twin.dataset", description=__doc__.splitlines()[0])
+    parser = Parser(prog="python -m twin.dataset", description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, required=True, help="number of runs")
     parser.add_argument("--out", required=True, help="dataset folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
@@ -471,13 +519,32 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_config(args.config)
     root = Path(args.out)
     check_root(root, cfg)
+    fresh = not root.exists()
+    first = fresh or not any(root.iterdir())  # a first build, into a new or empty folder
+    try:
+        return _build(args, cfg, root)
+    except KeyboardInterrupt:
+        if first:
+            _remove_if_empty(root, keep_root=not fresh)
+        n = sum(complete(root, i) for i in range(args.runs)) if root.exists() else 0
+        print(f"interrupted: {n} of {args.runs} runs are complete in {root} and kept; the same command goes on from there"
+              if n else "interrupted before any run was complete; nothing was kept", file=sys.stderr)
+        return 130
+    except BaseException:
+        if first:  # a failed first build (e.g. a configuration no run accepts) leaves nothing behind
+            _remove_if_empty(root, keep_root=not fresh)
+        raise
+
+
+def _build(args, cfg: dict[str, Any], root: Path) -> int:
+    """main's work once the arguments and the folder are accepted."""
     check_csv_choice(root, args.csv)
     if args.executor == "ray":
         connect_ray(args.address)
     (root / "runs").mkdir(parents=True, exist_ok=True)
     with atomic_file(root / "dataset.json") as f:
         json.dump({"config": cfg, "csv": args.csv}, f, indent=2)
-    built = [int(p.name[4:]) for p in (root / "runs").glob("run_[0-9]*") if (p / "meta.json").exists()]
+    built = built_runs(root)
     if built and max(built) >= args.runs:
         # imu/ reads as one table: runs left out of the manifest would still be in it.
         raise InputError(f"{root}: holds runs up to run_{max(built):04d}; --runs must be at least {max(built) + 1} (or choose a new folder)")

@@ -7,3 +7,7 @@ class InputError(ValueError):
     The message names what is wrong (the file, the key, the column) so that the
     user can fix it without a traceback.
     """
+
+
+class SimulationDiverged(InputError):
+    """MuJoCo found the plant unstable (NaN, Inf or a huge acceleration): the parameters give no physical run."""

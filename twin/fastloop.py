@@ -12,6 +12,7 @@ loaded by twin/iir.py) the same way.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -97,14 +98,44 @@ def build(source: Path = SOURCE) -> Path:
         raise FastLoopUnavailable(f"cannot build the fast loop ({exc}); set TWIN_CACHE_DIR to a writable folder") from exc
 
 
+def _private(path: Path, st: os.stat_result) -> bool:
+    """Owned by this user and writable by nobody else: only then is code loaded from it."""
+    return st.st_uid == os.getuid() and not st.st_mode & 0o022
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _trusted(out: Path, tag: str) -> bool:
+    """Whether a cached library may be loaded: a regular file of ours, and the very bytes its build recorded.
+
+    The record (OUT.sha256: the build's tag, from the source, compiler and
+    flags, and the library's SHA-256) is written by _build beside the library;
+    a library changed since, or one without its record, is built again.
+    """
+    try:
+        st = os.lstat(out)
+        record = out.with_suffix(".sha256")
+        if not (os.path.isfile(out) and not out.is_symlink() and _private(out, st) and _private(record, os.lstat(record))):
+            return False
+        return record.read_text().split() == [tag, _sha256(out)]
+    except OSError:
+        return False
+
+
 def _build(source: Path) -> Path:
     src = source.read_bytes()
     cc = _compiler()
     tag = hashlib.sha256(src + " ".join([cc] + CFLAGS).encode()).hexdigest()[:16]
     out = _cache_dir() / f"{source.stem}-{tag}.so"
-    if out.exists():
+    out.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    if not _private(out.parent, os.stat(out.parent)):
+        # Another user could swap a library in there between the check and the load.
+        raise FastLoopUnavailable(f"the cache folder {out.parent} is not yours alone (owner or group/other write); "
+                                  "set TWIN_CACHE_DIR to a private folder")
+    if _trusted(out, tag):
         return out
-    out.parent.mkdir(parents=True, exist_ok=True)
     # Compile to a private name, then rename: concurrent first uses (parallel tests) never see a half-written file.
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
     os.close(fd)
@@ -112,11 +143,33 @@ def _build(source: Path) -> Path:
         proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(source), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise FastLoopUnavailable(f"compiling {source} with {cc} failed:\n{proc.stderr.strip()}")
+        os.chmod(tmp, 0o755 & ~_umask())
+        with _private_file(out.with_suffix(".sha256")) as f:
+            f.write(f"{tag} {_sha256(Path(tmp))}\n")
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return out
+
+
+def _umask() -> int:
+    from twin.cli import _umask as umask
+
+    return umask()
+
+
+@contextlib.contextmanager
+def _private_file(path: Path):
+    """A file written under a private name and renamed into place (concurrent builds each write a whole one)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            yield f
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _libmujoco_path() -> Path:

@@ -24,7 +24,6 @@ targets, in SI units or in counts; counts are scaled with the --imu-params range
 
 from __future__ import annotations
 
-import argparse
 import math
 import re
 from pathlib import Path
@@ -32,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import hwrun, imu, runs
-from twin.cli import check_out
+from twin.cli import Parser, check_out, seed as seed_arg
 from twin.csvio import read_rows
 from twin.errors import InputError
 from twin.runs import TRACE_COLUMNS
@@ -171,6 +170,9 @@ def build_mapping(log, maps: dict[str, str], scales: dict[str, str], mapping_fil
         for key in table:
             if key not in ("map", "scale"):
                 raise InputError(f"{mapping_file}: unknown table '{key}' (expected [map] and [scale])")
+        for key in ("map", "scale"):
+            if not isinstance(table.get(key, {}), dict):
+                raise InputError(f"{mapping_file}: '{key}' must be a table ([{key}] with TARGET = ... lines)")
         mapping.update({k: str(v) for k, v in table.get("map", {}).items()})
         for k, v in table.get("scale", {}).items():
             if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -214,7 +216,7 @@ def _plain_sources(log) -> list[str]:
 # ---- command line -------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="tools/import_log.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/import_log.py", description=__doc__.splitlines()[0])
     parser.add_argument("log", help="the log: a .csv (header line) or a MATLAB .mat file")
     parser.add_argument("--out", default=None, help="run folder to write")
     parser.add_argument("--map", action="append", default=[], metavar="TARGET=SOURCE", help="which log column holds a target (repeatable)")
@@ -225,7 +227,7 @@ def parse_args(argv):
     parser.add_argument("--axis", default="pitch", help="pitch or roll (IMU mounting; a named profile's axis); default pitch")
     parser.add_argument("--profile", default=None, help="the profile the rig ran (as for tools/upload.py), for profile.csv")
     parser.add_argument("--profile-duration", type=float, default=None, help="seconds of a named profile")
-    parser.add_argument("--seed", type=int, default=0, help="seed of a named irregular profile (default 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of a named irregular profile (default 0)")
     parser.add_argument("--encoder-bits", type=int, default=14, help="encoder resolution for encoder_count (default 14, AS5048A)")
     parser.add_argument("--imu-params", default=None, help="MAX21100 TOML: ranges for counts and sensor.yaml")
     parser.add_argument("--mount-params", default=None, help="mount TOML for T_BS (default assets/params/mount.toml)")

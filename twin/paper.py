@@ -16,7 +16,6 @@ assumptions, docs/fidelity.md); `--encoder-noise-rad` sets another noise.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -31,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import csvio, metrics, tuning
-from twin.cli import atomic_file, run_main
+from twin.cli import Parser, atomic_file, run_main
 from twin.encoder import load_encoder
 from twin.errors import InputError
 from twin.params import default_path
@@ -61,7 +60,7 @@ def _trace(folder: Path) -> dict[str, np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m twin.paper", description=__doc__.splitlines()[0])
+    parser = Parser(prog="python -m twin.paper", description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for the figures, tables and runs")
     parser.add_argument("--runs", type=int, default=50, help="ensemble size per profile (paper: 50)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)

@@ -35,6 +35,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not valid TOML ({e})") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not a TOML text file (byte {e.start} is not UTF-8)") from None
 
 
 def set_keys(text: str, values: dict[str, str], where: str) -> str:

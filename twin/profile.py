@@ -18,7 +18,6 @@ Run as a command: python -m twin.profile --help
 from __future__ import annotations
 
 import abc
-import argparse
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,9 +27,12 @@ import numpy as np
 
 from twin import ship, waves
 from twin.errors import InputError
+from twin.cli import Parser, seed as seed_arg
 
 TABLE_STEP_S = 0.01  # paper section V: the lookup table steps every 10 ms
 MAX_RATE_RAD_S = 15.0  # paper section V: the gain table covers 0.05-15 rad/s
+MAX_ANGLE_RAD = np.pi  # the AS5048A's absolute count covers one turn, [-pi, pi) (twin.encoder)
+FEASIBLE_PIECE_ROWS = 100_000  # check_source_feasible's window: 1000 s of table
 PROFILE_KINDS = ("regular", "irregular")
 
 
@@ -303,7 +305,9 @@ def check_feasible(
     where: str = "profile",
     max_rate_rad_s: float = MAX_RATE_RAD_S,
 ) -> None:
-    """Refuse a profile the actuator cannot follow, naming the first offending time.
+    """Refuse a profile the rig cannot follow, naming the first offending time.
+
+    The angle must stay within the encoder's +-pi (the AS5048A's count wraps there).
 
     The rate bound is the top of the paper's gain table (15 rad/s); the
     acceleration bound is what the motor can give at that speed
@@ -326,6 +330,20 @@ def check_feasible(
             f"{where}: acceleration reaches {accel[i]:.4g} rad/s^2 at t = {profile.time_s[i]:.2f} s, beyond the "
             f"{lim:.4g} rad/s^2 the motor can give at {rate[i]:.3g} rad/s"
         )
+    angle = np.abs(profile.angle_rad)
+    i = int(np.argmax(angle >= MAX_ANGLE_RAD))
+    if angle[i] >= MAX_ANGLE_RAD:
+        raise InputError(
+            f"{where}: angle reaches {profile.angle_rad[i]:.4g} rad at t = {profile.time_s[i]:.2f} s, beyond the "
+            f"+-pi that the AS5048A reads (it wraps by 2 pi there: the controller would chase the wrapped angle)"
+        )
+
+
+def check_source_feasible(source: TableSource, accel_limit_rad_s2: Callable[[np.ndarray], np.ndarray], where: str = "profile",
+                          max_rate_rad_s: float = MAX_RATE_RAD_S) -> None:
+    """check_feasible over a table of any length, a window at a time (each row depends on its index alone)."""
+    for first in range(0, source.n_rows, FEASIBLE_PIECE_ROWS):
+        check_feasible(source.rows(first, FEASIBLE_PIECE_ROWS), accel_limit_rad_s2, where, max_rate_rad_s)
 
 
 def motor_accel_limit(motor_path: str | Path | None = None) -> Callable[[np.ndarray], np.ndarray]:
@@ -336,10 +354,72 @@ def motor_accel_limit(motor_path: str | Path | None = None) -> Callable[[np.ndar
     return lambda rate_rad_s: plant.max_accel_rad_s2(motor, rate_rad_s)
 
 
-def main(argv: list[str] | None = None) -> int:
+PROFILE_HEADER = "time_s,angle_rad,rate_rad_s,accel_rad_s2"  # how every profile CSV this command writes begins
+META_SOURCES = ("ship-model", "user-csv")  # the "source" of a profile's .json metadata
+PLOT_MAX_ROWS = 10_000_000  # 28 h of table: more points than a figure can show, and gigabytes to hold
+
+
+def _ours(csv_path: Path, meta_path: Path) -> bool:
+    """Whether an existing profile CSV / metadata pair is one this command wrote (so a rerun may replace it)."""
+    import json
+
+    try:
+        if csv_path.exists():
+            with csv_path.open("rb") as f:
+                if not f.readline(200).decode("utf-8", "replace").startswith(PROFILE_HEADER):
+                    return False
+        if meta_path.exists():
+            return json.loads(meta_path.read_text()).get("source") in META_SOURCES
+    except (OSError, ValueError, AttributeError):
+        return False
+    return True
+
+
+def check_profile_out(out: Path) -> Path:
+    """The metadata path beside `out`; refuse, before any work, an --out that would replace what is not a profile."""
     from twin import csvio
 
-    parser = argparse.ArgumentParser(
+    meta = csvio.meta_path(out)
+    if out.suffix.lower() == ".json" or meta == out:
+        raise InputError(f"{out}: --out names the CSV file; its metadata is written beside it as .json")
+    for path in (out, meta):
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise InputError(f"{path}: exists and is not a file; it is never replaced: choose another --out")
+    if (out.exists() or meta.exists()) and not _ours(out, meta):
+        raise InputError(f"{out}: it (or {meta.name}) exists and is not a profile this command wrote; it is never replaced: "
+                         "choose another --out, or move it away yourself")
+    if not out.absolute().parent.is_dir():
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+    return meta
+
+
+def _write(out: Path, meta_out: Path, profile_or_source) -> int:
+    """The CSV and its metadata, each complete before it is renamed into place; returns the rows written."""
+    import os
+
+    from twin import csvio, stream
+
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        if isinstance(profile_or_source, TableSource):
+            stream.write_profile(tmp, profile_or_source)  # a piece at a time: any duration in bounded memory
+            rows = profile_or_source.n_rows
+        else:
+            csvio.write_columns(tmp, profile_or_source.columns())
+            rows = len(profile_or_source.time_s)
+        csvio.write_json(meta_out, profile_or_source.meta)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from twin import csvio
+    from twin.cli import check_space
+
+    parser = Parser(
         prog="python -m twin.profile",
         description="Write the 10 ms motion profile (lookup table) of the paper's ship model.",
     )
@@ -349,40 +429,46 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--axis", default="pitch", help="pitch (eq. 1) or roll (eq. 2); default pitch")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds, default 20 (the paper's profile)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the irregular phases, default 0")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the irregular phases, default 0")
     parser.add_argument("--spectrum", default=None, help=f"irregular spectrum: {' or '.join(waves.SPECTRA)} (default: waves file)")
     parser.add_argument("--ship-params", default=None, help="ship TOML file (default assets/params/ship.toml)")
     parser.add_argument("--wave-params", default=None, help="waves TOML file (default assets/params/waves.toml)")
     parser.add_argument("--out", required=True, help="CSV file to write; its metadata goes beside it as .json")
     parser.add_argument("--plot", default=None, help="also draw pitch and roll like the paper's Fig. 4/5 to this PNG")
     args = parser.parse_args(argv)
+    out = Path(args.out)
+    meta_out = check_profile_out(out)  # before any work
+    if args.plot:
+        plot = Path(args.plot)
+        if plot.is_dir() or not plot.absolute().parent.is_dir() or plot.resolve() in (out.resolve(), meta_out.resolve()):
+            raise InputError(f"--plot {plot}: give a PNG file path in an existing folder, apart from the profile's files")
+        from twin import plots  # a missing matplotlib is said now, before anything is written
     if args.input:
-        profile = csvio.read_user_profile(args.input)
-        check_feasible(profile, motor_accel_limit(), where=args.input)
+        source = InMemorySource(csvio.read_user_profile(args.input))
     else:
         ship.check_axis(args.axis)
-        profile = model_profile(
-            args.axis, args.wave, args.duration, args.seed, args.ship_params, args.wave_params, args.spectrum
-        )
+        source = model_source(args.axis, args.wave, args.duration, args.seed, args.ship_params, args.wave_params,
+                              args.spectrum)
+    check_space(out, source.n_rows * 126, f"a {source.duration_s:g} s profile")  # 126 B per row: twin.runs
+    if args.plot and source.n_rows > PLOT_MAX_ROWS:
+        raise InputError(f"--plot draws at most {PLOT_MAX_ROWS} table rows ({PLOT_MAX_ROWS * TABLE_STEP_S / 3600:g} h); "
+                         f"this profile has {source.n_rows}")
+    check_source_feasible(source, motor_accel_limit(), where=args.input or "the profile")
     figure = None
     if args.plot and args.input:
-        from twin import plots
-
-        figure = plots.profile_figure(profile, args.input)
+        figure = plots.profile_figure(source.whole(), args.input)
     elif args.plot:
         other = "roll" if args.axis == "pitch" else "pitch"
         both = {
-            args.axis: profile,
+            args.axis: source.whole(),
             other: model_profile(other, args.wave, args.duration, args.seed, args.ship_params, args.wave_params, args.spectrum),
         }
-        from twin import plots
-
         figure = plots.ship_motion_figure(both, args.wave)
-    out = Path(args.out)
-    csvio.write_profile(out, profile)
-    print(f"wrote {out} ({len(profile.time_s)} rows, {TABLE_STEP_S * 1000:g} ms step) and {csvio.meta_path(out)}")
     if figure is not None:
-        plots.save(figure, args.plot)
+        plots.save(figure, args.plot)  # first: a plot that cannot be written leaves no profile behind
+    rows = _write(out, meta_out, source)
+    print(f"wrote {out} ({rows} rows, {TABLE_STEP_S * 1000:g} ms step) and {meta_out}")
+    if figure is not None:
         print(f"wrote {args.plot}")
     return 0
 

@@ -42,6 +42,7 @@ SEQ_MODULO = 1 << 16
 
 CONTROL_RATE_HZ = 10000  # paper, section V: the sequence controller runs at 10 kHz
 MAX_PROFILE_CHUNK_POINTS = 60  # 3 + 60 * 4 = 243 payload bytes
+MAX_TABLE_POINTS = 0xFFFF  # PROFILE_BEGIN's n_points is a u16
 MAX_GAIN_POINTS = 20  # paper, section V: "both Kp and Ki have 20 points"
 MIN_GAIN_POINTS = 2
 

@@ -12,7 +12,6 @@ cases still hold MAXE < 0.012 rad and slip < 20 ms) and OUT/robustness.png
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 import shlex
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import plant, robustness
-from twin.cli import atomic_file, run_main
+from twin.cli import Parser, atomic_file, run_main
 from twin.controller import load_controller
 from twin.encoder import load_encoder
 from twin.errors import InputError
@@ -36,7 +35,7 @@ OWN_FILES = ("results.csv", "README.md", "robustness.png")
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(prog="python -m twin.robustness_cli", description=__doc__.splitlines()[0])
+    p = Parser(prog="python -m twin.robustness_cli", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="folder for results.csv, README.md and robustness.png")
     p.add_argument("--quick", action="store_true", help="the grid's corners only")
     p.add_argument("--friction-mnm", type=float, nargs="+", help="Coulomb friction levels [mN m]")

@@ -11,7 +11,6 @@ final schedule slip.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -22,7 +21,7 @@ import numpy as np
 from twin import csvio, euroc, groundtruth, imu, metrics, plant, profile, runs, ship, simulate, stream
 from twin import view as viewer  # the viewer options only; rerun loads only when one is given
 from twin.chirp import CHIRP_DURATION_S, CHIRP_F0_HZ, CHIRP_F1_HZ, SWEEP_VELOCITY_RAD_S, chirp_command, sweep_angle_rad
-from twin.cli import atomic_dir, check_out
+from twin.cli import Parser, atomic_dir, check_out, check_space, seed as seed_arg
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, load_encoder
 from twin.errors import InputError
@@ -102,11 +101,11 @@ def imu_outputs(model, trace: simulate.Trace, params: imu.ImuParams, rng: np.ran
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="python -m twin.run", description=__doc__.splitlines()[0])
+    parser = Parser(prog="python -m twin.run", description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="regular", help="regular, irregular, static, chirp (open-loop command sweep), sweep (closed-loop angle sweep) or a CSV with time_s,angle_rad (default regular)")
     parser.add_argument("--axis", default="pitch", help="pitch (IMU y on the motor axis) or roll (IMU x on it); default pitch")
     parser.add_argument("--duration", type=float, default=None, help="seconds (default 20; a CSV profile's own length)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (irregular phases, encoder noise); default 0")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of every random draw (irregular phases, encoder noise); default 0")
     parser.add_argument("--out", default=None, help="run folder to write (default runs/PROFILE_AXIS_sSEED)")
     parser.add_argument("--trace-rate-hz", type=int, default=1000, help="rows per second in trace.csv, dividing 10000 (default 1000)")
     parser.add_argument("--wave-params", default=None, help="waves TOML (default assets/params/waves.toml)")
@@ -239,8 +238,9 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
     prof = source if streamed else source.whole()
     name = Path(args.profile).stem if args.profile not in NAMED_PROFILES else args.profile
     out = check_out(Path(args.out) if args.out else Path("runs") / f"{name}_{args.axis}_s{args.seed}")  # before any work
-    if prof.meta.get("source") == "user-csv":
-        profile.check_feasible(source.whole(), lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
+    check_space(out, runs.run_bytes(source.duration_s, args.trace_rate_hz, not args.no_imu), f"a {source.duration_s:g} s run")
+    if args.profile != "chirp":  # every table the controller tracks (the chirp is an open-loop command, no table)
+        profile.check_source_feasible(source, lambda r: plant.max_accel_rad_s2(motor, r), where=args.profile)
     model = plant.build_model(args.axis, motor, mount)
     encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
     trace_every = CONTROL_RATE_HZ // args.trace_rate_hz

@@ -407,7 +407,17 @@ def _read_named(path: Path, names: tuple[str, ...], required: tuple[str, ...]) -
     out = {n: cols[n] if n in cols else np.full(rows, np.nan) for n in names}
     if not np.all(np.isfinite(out["time_s"])):
         raise InputError(f"{path}: column 'time_s' has empty cells")
+    _check_increasing(path, out["time_s"], "time_s")
     return out
+
+
+def _check_increasing(path: Path, t: np.ndarray, name: str) -> None:
+    """Refuse a clock that stands still or goes backwards: every alignment and metric assumes time moves on."""
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        i = int(back[0])
+        raise InputError(f"{path}: column '{name}' goes back or stands still at line {i + 3} ({float(t[i])!r}, then {float(t[i + 1])!r}; "
+                         f"{len(back)} such line(s))")
 
 
 def _read_positional(path: Path, n_columns: int, used: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -430,6 +440,7 @@ def _read_positional(path: Path, n_columns: int, used: slice | None = None) -> t
     # int64 as parsed: epoch nanoseconds do not survive a float64.
     _, cols, rows = _csv_columns(path, {header[0]: "int64", **{h: "float64" for h in names}})
     values = np.column_stack([cols[h] for h in names]) if rows else np.empty((0, len(names)))
+    _check_increasing(path, cols[header[0]], header[0])
     return cols[header[0]], values
 
 

@@ -91,6 +91,19 @@ def git_revision() -> str | None:
         return None
 
 
+# Bytes a run folder takes per simulated second, measured on a 20 s irregular run
+# (python -m twin.run --profile irregular; du -b per file, divided by 20 s or by the rows):
+TRACE_BYTES_PER_ROW = 136  # trace.csv: 2 718 130 B / 20 001 rows at 1 kHz
+PROFILE_BYTES_PER_ROW = 126  # profile.csv: 251 615 B / 2 001 rows (the 10 ms table)
+IMU_BYTES_PER_S = 443_000  # mav0/: imu0 data.csv + raw.csv + the ground truth, 8 862 224 B / 20 s
+
+
+def run_bytes(duration_s: float, trace_rate_hz: float, with_imu: bool) -> float:
+    """About how many bytes a run folder of this length holds (CSV; the Parquet of a dataset is smaller)."""
+    per_s = TRACE_BYTES_PER_ROW * trace_rate_hz + PROFILE_BYTES_PER_ROW * 100 + (IMU_BYTES_PER_S if with_imu else 0)
+    return duration_s * per_s
+
+
 def write_run(out_dir: str | Path, meta: dict[str, Any], profile_columns: dict[str, np.ndarray], trace_columns: dict[str, np.ndarray], extra_writers=(),
               csv: bool = True) -> Path:
     """Write a complete run folder atomically; extra_writers(tmp_dir) add more files (e.g. the IMU).

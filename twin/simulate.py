@@ -13,6 +13,7 @@ a command per cycle with the controller off. Both share one loop.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -25,6 +26,7 @@ import numpy as np
 from twin import plant
 from twin.controller import SequenceController
 from twin.encoder import Encoder
+from twin.errors import SimulationDiverged
 
 
 class CommandPlayback:
@@ -110,6 +112,26 @@ def progress_printer(label: str, t0: float) -> Callable[[int, int], None]:
     return show
 
 
+@contextlib.contextmanager
+def _mujoco_warnings():
+    """MuJoCo's warnings collected instead of printed (and written to MUJOCO_LOG.TXT in the user's folder)."""
+    seen: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(seen.append)
+    try:
+        yield seen
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def check_stable(data: mujoco.MjData, seen: list[str], t_end_s: float) -> None:
+    """Refuse a run whose physics diverged: MuJoCo then resets the state and a trace would look merely stuck."""
+    if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number or seen:
+        what = seen[0].rstrip(".") if seen else "NaN, Inf or huge value in the acceleration"
+        raise SimulationDiverged(f"the simulation diverged before t = {t_end_s:g} s (MuJoCo: {what}); check the motor and "
+                                 "mount parameters (a time constant far below the 0.1 ms step, a near-zero inertia)")
+
+
 def run_loop(
     model: mujoco.MjModel,
     controller: SequenceController | CommandPlayback,
@@ -136,13 +158,15 @@ def run_loop(
     sens = np.empty((max_cycles, model.nsensordata))
     t0 = time.perf_counter()
     k = j = 0
-    while k < max_cycles and not controller.done:
-        # Back to Python every PROGRESS_CYCLES (aligned), the rows written straight into the run's arrays.
-        k_end = min(max_cycles, (k // PROGRESS_CYCLES + 1) * PROGRESS_CYCLES)
-        k, n = stepper.advance(k, k_end, sens[k:], rec[j:])
-        j += n
-        if progress is not None and k % PROGRESS_CYCLES == 0:
-            progress(k, stepper.nominal)
+    with _mujoco_warnings() as seen:
+        while k < max_cycles and not controller.done:
+            # Back to Python every PROGRESS_CYCLES (aligned), the rows written straight into the run's arrays.
+            k_end = min(max_cycles, (k // PROGRESS_CYCLES + 1) * PROGRESS_CYCLES)
+            k, n = stepper.advance(k, k_end, sens[k:], rec[j:])
+            check_stable(stepper.data, seen, k * model.opt.timestep)
+            j += n
+            if progress is not None and k % PROGRESS_CYCLES == 0:
+                progress(k, stepper.nominal)
     stepper.finish(k)
     return Trace(
         trace=rec[:j],
@@ -206,7 +230,9 @@ def iter_loop(
             stepper.slide(*window(stepper.current_step(), (k_end - k) // controller.p.step_cycles + 2))
         sens = np.empty((k_end - k, model.nsensordata))
         rec = np.empty(((k_end - k) // trace_every + 1, 7))
-        k_new, n = stepper.advance(k, k_end, sens, rec)
+        with _mujoco_warnings() as seen:  # per chunk: the generator may be paused between chunks
+            k_new, n = stepper.advance(k, k_end, sens, rec)
+        check_stable(stepper.data, seen, k_new * model.opt.timestep)
         chunk = Chunk(k, rec[:n], sens[: k_new - k])
         k = k_new
         if controller.done or k >= max_cycles:

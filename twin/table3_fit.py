@@ -12,7 +12,6 @@ twin/table3.py.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import table3
-from twin.cli import atomic_file, run_main
+from twin.cli import Parser, atomic_file, run_main
 from twin.errors import InputError
 from twin.paper import PAPER_TABLE_III, PROFILES
 
@@ -29,7 +28,7 @@ OWN_FILES = ("README.md", "table3_fit.json")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m twin.table3_fit", description=__doc__.splitlines()[0])
+    p = Parser(prog="python -m twin.table3_fit", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="folder for README.md and table3_fit.json")
     p.add_argument("--friction-mnm", type=float, nargs="+", default=list(np.arange(0.0, 3.01, 0.25)),
                    help="candidate Coulomb frictions [mN m] (default 0 to 3 in 0.25 steps)")

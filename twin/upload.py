@@ -17,7 +17,6 @@ Exit status: 0 done, 1 the device refused or did not answer, 2 bad input.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
@@ -29,17 +28,18 @@ from twin import profile as profile_mod
 from twin.controller import load_controller
 from twin.errors import InputError
 from twin.link import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, DeviceClient, LinkError, open_port
+from twin.cli import Parser, seed as seed_arg
 
 EXIT_DEVICE = 1
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="tools/upload.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/upload.py", description=__doc__.splitlines()[0])
     parser.add_argument("--port", required=True, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
     parser.add_argument("--profile", required=True, help="regular, irregular, static, sweep (motor identification) or a CSV with time_s,angle_rad")
     parser.add_argument("--axis", default="pitch", help="pitch or roll, for a named profile (default pitch)")
     parser.add_argument("--duration", type=float, default=None, help="seconds of profile (default 20; a CSV's own length)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of an irregular profile's phases (default 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of an irregular profile's phases (default 0)")
     parser.add_argument("--controller-params", default=None, help="controller TOML (default assets/params/controller.toml)")
     parser.add_argument("--gains", default=None, help="gain table TOML (default assets/params/gains.toml)")
     parser.add_argument("--motor-params", default=None, help="motor TOML, for the command limit (default assets/params/motor.toml)")
@@ -60,15 +60,18 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("--timeout must be positive and --retries not negative")
     if a.telemetry_rate_hz is not None and (not 1 <= a.telemetry_rate_hz <= 10000 or 10000 % a.telemetry_rate_hz):
         raise InputError(f"--telemetry-rate-hz must divide 10000, got {a.telemetry_rate_hz}")
-    from twin.run import build_profile
+    from twin.run import build_source
     from twin.ship import check_axis
 
     check_axis(a.axis)
     # Everything from files is read and checked before the port is touched.
-    prof = build_profile(a.profile, a.axis, a.duration, a.seed)
+    source = build_source(a.profile, a.axis, a.duration, a.seed)
+    if source.n_rows > P.MAX_TABLE_POINTS:
+        raise InputError(f"{a.profile}: {source.n_rows} table points; the protocol's table holds at most {P.MAX_TABLE_POINTS} "
+                         f"({(P.MAX_TABLE_POINTS - 1) * profile_mod.TABLE_STEP_S:g} s)")
+    prof = source.whole()
     motor = plant.load_motor(a.motor_params)
-    if prof.meta.get("source") == "user-csv":
-        profile_mod.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=a.profile)
+    profile_mod.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=a.profile)  # every table, model or CSV
     controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
     imu_params = imu.load_imu(a.imu_params) if a.imu_params else None
     table = np.asarray(prof.angle_rad, dtype=float)

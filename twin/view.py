@@ -25,7 +25,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from twin.cli import EXIT_BAD_INPUT
+from twin.cli import EXIT_BAD_INPUT, Parser
 from twin.errors import InputError
 
 DEFAULT_WEB_PORT = 9090  # rerun's own defaults
@@ -213,7 +213,7 @@ def _helper_main() -> int:
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="python -m twin.view", description=__doc__.splitlines()[0],
+    parser = Parser(prog="python -m twin.view", description=__doc__.splitlines()[0],
                                      epilog="With none of --rrd, --spawn, --serve the native viewer is opened (--spawn).")
     parser.add_argument("runs", nargs="+", metavar="RUN", help="one or two run folders (twin or hardware)")
     parser.add_argument("--labels", nargs="+", default=None, help="entity names of the runs (default: their sources, e.g. hardware twin)")

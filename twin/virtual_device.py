@@ -2,6 +2,7 @@
 
     python tools/virtual_device.py                       # prints "virtual device on /dev/pts/N"
     python tools/virtual_device.py --speed 4 --record sent.csv --drop-every 500
+    python tools/virtual_device.py --link /tmp/twin-device --unplug-after 5 --unplug-for 2   # capture --reconnect follows
 
 It opens a pty, prints the path of its serial end (the host opens that path,
 or the --link symlink, like any serial port), and then behaves as the
@@ -15,9 +16,28 @@ Faults, on request (command-line flags, or INJECT_FAULT frames at run time):
 corrupted bytes (one byte of a frame replaced), dropped frames (their seq
 numbers used up, as a lost USB packet would), a disconnect mid-stream (the
 port closes after half a frame), clock drift (the device's clock runs fast or
-slow against the host's) and a time offset (the tick counter jumps). --record
-writes every frame the device produced, with the fault applied to it, so tests
-can check the host against what was really sent.
+slow against the host's), a time offset (the tick counter jumps), and an
+unplug (--unplug-after T --unplug-for N: the USB cable pulled and put back, or
+the board's USB re-enumerating: the device closes its pty and removes the
+--link symlink, keeps running the profile for N device seconds, its clock and
+seq counting on as a real board's would, every frame of the gap lost, then
+opens a new pty and points the --link symlink at it, as udev gives a
+re-enumerated port the same name; a host follows it through the --link path,
+and the device sends again PLUG_GRACE_S after the host has opened it, as a
+board's USB CDC stack sends only to a host that has the port open).
+--record writes every frame the device produced, with the fault applied to it
+("unplugged" for the frames of the gap, "not_open" for those after the
+replug and before the host had the port open again), so tests can check the
+host against what was really sent.
+
+Files it will not destroy: --link replaces only a symlink to a pty
+(/dev/pts/N on Linux, /dev/ttysN on macOS; dangling or not, as an earlier
+virtual device leaves it), and refuses, before the device starts, a path
+holding anything else (a file, a folder, a link to anything else, a dangling
+one included, which may be the user's link to an unmounted disk). --record
+refuses an existing file or a symlink (it is opened O_CREAT|O_EXCL|O_NOFOLLOW)
+and is written in place, flushed every loop round, so a killed device's record
+keeps every frame up to the last round.
 
 The loop runs in 10 ms chunks (one table step): commands take effect at the
 next chunk boundary, and the output is written between chunks without
@@ -29,15 +49,16 @@ only the IMU model runs, so a waiting device costs about 2 % of a core.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import csv
 import dataclasses
 import fcntl
 import math
 import os
+import re
 import select
 import signal
+import stat
 import struct
 import sys
 import termios
@@ -54,6 +75,7 @@ from twin.controller import SequenceController, load_controller
 from twin.device import Action, DeviceCore
 from twin.encoder import Encoder, load_encoder
 from twin.errors import InputError
+from twin.cli import Parser, seed as seed_arg
 
 CHUNK_CYCLES = 100  # 10 ms of control cycles per loop iteration: one table step
 IDLE_CHUNK_CYCLES = 2000  # idle, the rotor at rest: 200 ms at a time, so a waiting device costs ~1 % CPU
@@ -63,7 +85,16 @@ MAX_CHUNKS_PER_ROUND = 10  # catch up at most 100 ms before looking at the port 
 OUT_QUEUE_LIMIT_BYTES = 1 << 20  # ~30 s of 1 kHz telemetry waiting for a slow host
 DRAIN_TIMEOUT_S = 10.0  # how long a disconnect waits for the host to read what was sent
 DRAIN_SETTLE_S = 0.1  # after the last write, for the kernel to hand the bytes to the serial end
+# A replugged port sends once the host has had it open this long: the host's open ends by flushing its input
+# (pyserial's reset_input_buffer), and a frame written before that flush would be lost yet recorded as sent.
+# pyserial's open takes ~1 ms; 100 ms leaves room for a loaded machine. The frames meanwhile are lost, as a
+# board's are until the host opens the port (its CDC stack sends only then).
+PLUG_GRACE_S = 0.1
+PLUG_POLL_S = 0.005  # how often a replugged device looks whether the host has opened the port yet
 NO_STEP = 0xFFFF  # step_index while no profile runs
+# The names a pty's serial end gets (os.ttyname of os.openpty's slave): Linux devpts, macOS. Only a symlink to
+# one of these is taken for one an earlier virtual device left, and replaced by --link.
+PTY_PATH = re.compile(r"/dev/(pts/[0-9]+|ttys[0-9]+)")
 RECORD_COLUMNS = ("index", "seq", "msg_id", "tick", "cycle", "step_index", "encoder_count", "command",
                   "gyro_x_count", "gyro_y_count", "gyro_z_count", "accel_x_count", "accel_y_count",
                   "accel_z_count", "status", "fault", "due_s")
@@ -240,6 +271,10 @@ class FaultPlan:
         Ignore every N-th command frame received, as if lost on the way in.
     disconnect_after_s : float or None
         Device seconds after START at which the port goes away.
+    unplug_after_s : float or None
+        Device seconds after START at which the USB link drops (the pty closed, the link removed) ...
+    unplug_for_s : float
+        ... for this many device seconds (its frames lost), before a new pty comes up behind the link.
     clock_drift_ppm : float
         The device clock's rate error against the host's (positive: fast).
     time_offset_s : float
@@ -258,14 +293,27 @@ class FaultPlan:
     time_offset_s: float = 0.0
     time_offset_at_s: float = 1.0
     seed: int = 0
+    unplug_after_s: float | None = None
+    unplug_for_s: float = 2.0
 
 
 class Record:
     """The device's own account of every frame it produced (CSV, flushed every loop round)."""
 
     def __init__(self, path: str | Path | None):
-        self._f = open(path, "w", newline="") if path else None  # noqa: SIM115 - closed in close()
-        self._w = csv.writer(self._f) if self._f else None
+        self.path = Path(path) if path else None
+        self._f = self._w = None
+        if self.path is not None:
+            # A new file only: never truncate one (a user's data, an earlier record) nor write through a symlink.
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            try:
+                fd = os.open(self.path, flags, 0o666)
+            except FileExistsError:
+                raise InputError(f"--record {self.path} exists: a record is a log, give a new file name") from None
+            except OSError as e:
+                raise InputError(f"--record {self.path}: cannot create it ({e.strerror})") from None
+            self._f = os.fdopen(fd, "w", newline="")  # noqa: SIM115 - closed in close()
+            self._w = csv.writer(self._f)
         if self._w:
             self._w.writerow(RECORD_COLUMNS)
 
@@ -296,24 +344,37 @@ class PtyPort:
 
     The device keeps the serial end open itself, so the host may close and
     reopen it (upload, then capture) without the device seeing a hang-up.
+    With wait_for_host (a replugged port), it holds the serial end only once
+    the host has opened it (:meth:`host_opened`): until then the master
+    reports a hang-up, which is how the device tells that nobody listens yet.
     """
 
-    def __init__(self, link: str | Path | None = None):
+    def __init__(self, link: str | Path | None = None, wait_for_host: bool = False):
+        self.link = Path(link) if link else None
+        if self.link:
+            check_link(self.link)
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)  # raw bytes both ways: no echo, no line editing, no CR/LF mapping
         os.set_blocking(self.master, False)
         self.path = os.ttyname(self.slave)
-        self.link = Path(link) if link else None
-        if self.link:
-            if self.link.is_symlink() or self.link.exists():
-                self.link.unlink()
-            self.link.symlink_to(self.path)
+        self.closed = False
+        self.host_open = not wait_for_host
+        if wait_for_host:
+            os.close(self.slave)
+            self.slave = -1
         self.queue: collections.deque[bytes] = collections.deque()
         self.queued_bytes = 0
         self.last_send = 0.0
-        self.closed = False
+        if self.link:
+            try:
+                make_link(self.link, self.path)
+            except BaseException:
+                self.close()
+                raise
 
     def read(self) -> bytes:
+        if self.closed:
+            return b""
         try:
             return os.read(self.master, 65536)
         except (BlockingIOError, InterruptedError):
@@ -332,6 +393,8 @@ class PtyPort:
 
     def flush(self) -> None:
         """Write as much of the queue as is due and the pty takes now."""
+        if self.closed:
+            return
         now = time.monotonic()
         while self.queue:
             head, due_s = self.queue[0]
@@ -348,6 +411,24 @@ class PtyPort:
                 return
             self.queue.popleft()
 
+    def host_opened(self) -> bool:
+        """Whether the host has opened the serial end (always, unless made with wait_for_host); then the device holds it too."""
+        if self.host_open or self.closed:
+            return self.host_open
+        poller = select.poll()
+        poller.register(self.master, select.POLLIN)
+        if any(ev & select.POLLHUP for _, ev in poller.poll(0)):
+            return False  # no serial-end descriptor open anywhere
+        self.slave = os.open(self.path, os.O_RDWR | os.O_NOCTTY)
+        self.host_open = True
+        return True
+
+    def drained(self) -> bool:
+        """Without waiting: the queue written, and the host has read it all (drain's test)."""
+        self.flush()
+        settled = time.monotonic() - self.last_send >= DRAIN_SETTLE_S
+        return not self.queue and settled and self.unread_bytes() == 0
+
     def unread_bytes(self) -> int:
         """Bytes written into the pty that the host has not read yet."""
         buf = fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0")
@@ -362,24 +443,77 @@ class PtyPort:
         """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            self.flush()
-            settled = time.monotonic() - self.last_send >= DRAIN_SETTLE_S
-            if not self.queue and settled and self.unread_bytes() == 0:
+            if self.drained():
                 return True
             time.sleep(0.002)
         return False
 
     def close(self) -> None:
+        """Remove the link (first: the port's name goes before the port, as a USB node does), then close the pty.
+
+        The link is removed only while it still points at this pty: another device may have taken it over.
+        """
         if self.closed:
             return
         self.closed = True
+        if self.link:
+            try:
+                if os.readlink(self.link) == self.path:
+                    os.unlink(self.link)
+            except OSError:  # gone already, or no longer a link
+                pass
         for fd in (self.master, self.slave):
+            if fd < 0:
+                continue
             try:
                 os.close(fd)
             except OSError:
                 pass
-        if self.link and self.link.is_symlink():
-            self.link.unlink()
+        self.queue.clear()
+        self.queued_bytes = 0
+
+
+def check_link(link: str | Path) -> None:
+    """Refuse a --link path that holds anything but a symlink to a pty (which an earlier device left).
+
+    Raises
+    ------
+    InputError
+        The path is a file, a folder, or a link to anything other than a pty
+        (a dangling link included: it may be the user's link to an unmounted
+        disk), or its folder does not exist.
+    """
+    link = Path(link)
+    try:
+        st = os.lstat(link)
+    except FileNotFoundError:
+        if not link.parent.is_dir():
+            raise InputError(f"--link {link}: folder {link.parent} does not exist") from None
+        return
+    except OSError as e:
+        raise InputError(f"--link {link}: cannot look at it ({e.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        target = os.readlink(link)
+        if PTY_PATH.fullmatch(target):
+            return
+        raise InputError(f"--link {link} is a symlink to {target}, not to a pty: refusing to replace it")
+    kind = "folder" if stat.S_ISDIR(st.st_mode) else "file"
+    raise InputError(f"--link {link} is an existing {kind}, not a symlink to a pty: refusing to replace it")
+
+
+def make_link(link: Path, target: str) -> None:
+    """Point the symlink at target, in one step (a temporary link renamed over the old one: never a moment without it)."""
+    check_link(link)
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
+    try:
+        os.symlink(target, tmp)
+        os.replace(tmp, link)
+    except OSError as e:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise InputError(f"--link {link}: cannot make the link ({e.strerror})") from None
 
 
 class VirtualDevice:
@@ -423,6 +557,13 @@ class VirtualDevice:
         self._anchor()
         self.alive = True
         self.disconnected = False
+        # The unplug fault's state: None (plugged in), "draining" (unplugged: frames produced go nowhere, while
+        # the host reads what was sent before), "down" (the pty closed, the link removed), "not_open" (a new pty
+        # behind the link, which the host has not opened yet): frames produced in every one but None are lost.
+        self.plug: str | None = None
+        self._unplug_done = False
+        self._replug_cycle = 0  # the cycle at which the link comes back
+        self._host_seen_s = None  # time.monotonic() at which the host was seen to open the replugged port
         self.counts = collections.Counter()
 
     # ---- time ---------------------------------------------------------------------------
@@ -454,6 +595,11 @@ class VirtualDevice:
         self.seq = (self.seq + 1) % P.SEQ_MODULO
         # A telemetry frame leaves when its cycle is due, as on the rig, however long the chunk took to compute.
         due_s = None if cycle is None else self.cycle_due_s(cycle)
+        if self.plug is not None:  # no USB link: the frame is produced (the seq used up) and goes nowhere
+            fault = "not_open" if self.plug == "not_open" else "unplugged"
+            self.counts[fault] += 1
+            self.record.add(index, seq, msg, fault, cycle, due_s)
+            return
         if droppable and self.port.queued_bytes > OUT_QUEUE_LIMIT_BYTES:
             self._overflow = True
             self.counts["overflow"] += 1
@@ -629,10 +775,64 @@ class VirtualDevice:
         if not drained:
             self.log("the host had not read everything before the disconnect")
 
+    def unplug(self) -> None:
+        """The USB link drops: from now on the frames produced are lost, and the port closes once the host has read
+        what was sent before (or when the link is due back, at the latest).
+
+        Waiting for that read makes the record exact (every frame recorded
+        "none" reached the host) without stalling the device's clock: the
+        loop runs on meanwhile, as a board's does.
+        """
+        self._unplug_done = True
+        self.plug = "draining"
+        self._replug_cycle = self.loop.cycle + round(self.faults.unplug_for_s * P.CONTROL_RATE_HZ)
+        self.counts["unplug"] += 1
+        self.log(f"fault: unplugged at {self.run_time_s():.3f} s into the run, for {self.faults.unplug_for_s:g} s")
+
+    def _port_down(self) -> None:
+        if not self.port.drained():
+            self.log("the host had not read everything sent before the unplug")
+        self.record.flush()
+        self.port.close()  # the link first, then the pty: the port's name goes with it
+        self.plug = "down"
+
+    def replug(self) -> None:
+        """The link comes back: a new pty (a re-enumerated port), the --link symlink pointed at it."""
+        link = self.port.link
+        try:
+            self.port = PtyPort(link, wait_for_host=True)
+        except InputError as e:  # something else took the link's path meanwhile: keep the pty, without the link
+            self.log(f"replug: {e}")
+            self.port = PtyPort(None, wait_for_host=True)
+        self.plug = "not_open"
+        self._host_seen_s = None
+        self.log(f"fault: replugged at {self.run_time_s():.3f} s into the run, on {self.port.path}"
+                 + (f" (link {self.port.link})" if self.port.link else ""))
+
+    def _check_plug(self) -> None:
+        f = self.faults
+        if self.plug is None:
+            if (f.unplug_after_s is not None and not self._unplug_done and self.core.running
+                    and self.run_time_s() >= f.unplug_after_s):
+                self.unplug()
+            return
+        if self.plug == "draining" and (self.loop.cycle >= self._replug_cycle or self.port.drained()):
+            self._port_down()
+        if self.plug == "down" and self.loop.cycle >= self._replug_cycle:
+            self.replug()
+        if self.plug == "not_open" and self.port.host_opened():
+            now = time.monotonic()
+            if self._host_seen_s is None:
+                self._host_seen_s = now
+            elif now - self._host_seen_s >= PLUG_GRACE_S:
+                self.plug = None
+                self.log(f"the host opened the replugged port; sending again at {self.run_time_s():.3f} s into the run")
+
     def run(self, exit_after_s: float | None = None) -> None:
         """Serve until stopped (SIGINT/SIGTERM, a disconnect fault, or exit_after_s of wall time)."""
         wall_end = time.monotonic() + exit_after_s if exit_after_s else None
         while self.alive:
+            self._check_plug()
             self.read_commands()
             for _ in range(MAX_CHUNKS_PER_ROUND):
                 due = self.due_cycle()
@@ -644,9 +844,10 @@ class VirtualDevice:
                     self.coast_to_due()
                     break
                 self.step_chunk()
+                self._check_plug()
                 self.port.flush()
                 d = self.faults.disconnect_after_s
-                if d is not None and self.core.running and self.run_time_s() >= d:
+                if d is not None and self.plug is None and self.core.running and self.run_time_s() >= d:
                     self.disconnect()
                     return
                 self.read_commands()
@@ -658,11 +859,13 @@ class VirtualDevice:
             frame_due = self.port.next_due_s()
             if frame_due is not None:
                 next_due = min(next_due, frame_due)
-            wait_s = max(0.0, min(next_due - time.monotonic(), 0.05))
+            wait_s = max(0.0, min(next_due - time.monotonic(), 0.05 if self.plug is None else PLUG_POLL_S))
             # select, not poll: its timeout has microseconds (poll's whole milliseconds would delay each frame up to 1 ms).
             writable = [self.port.master] if frame_due is not None and frame_due <= time.monotonic() else []
             try:
-                select.select([self.port.master], writable, [], wait_s)
+                # Unplugged, or a new pty not opened yet (its master reports a hang-up): nothing to wait on but the clock.
+                fds = [self.port.master] if self.plug in (None, "draining") else []
+                select.select(fds, writable if fds else [], [], wait_s)
             except InterruptedError:
                 pass
 
@@ -674,9 +877,9 @@ class VirtualDevice:
 # ---- command line ---------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="tools/virtual_device.py", description=__doc__.splitlines()[0])
+    parser = Parser(prog="tools/virtual_device.py", description=__doc__.splitlines()[0])
     parser.add_argument("--axis", default="pitch", help="pitch or roll (the IMU's mounting); default pitch")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
     parser.add_argument("--speed", type=float, default=1.0, help="device seconds per wall second (default 1: real time)")
     parser.add_argument("--telemetry-rate-hz", type=int, default=1000, help="power-on telemetry rate, dividing 10000 (default 1000)")
     parser.add_argument("--capacity", type=int, default=16384, help="profile table capacity in points (default 16384)")
@@ -693,6 +896,10 @@ def parse_args(argv):
     g.add_argument("--drop-prob", type=float, default=0.0, help="drop each frame with this probability")
     g.add_argument("--lose-commands-every", type=int, default=0, help="ignore every N-th command received")
     g.add_argument("--disconnect-after", type=float, default=None, help="close the port this many device seconds after START")
+    g.add_argument("--unplug-after", type=float, default=None,
+                   help="unplug the USB link this many device seconds after START (the pty closed, the --link removed) ...")
+    g.add_argument("--unplug-for", type=float, default=2.0,
+                   help="... for this many device seconds, its frames lost, then replug on a new pty behind --link (default 2)")
     g.add_argument("--clock-drift-ppm", type=float, default=0.0, help="device clock rate error against the host (positive: fast)")
     g.add_argument("--time-offset", type=float, default=0.0, help="the tick counter jumps by this many seconds ...")
     g.add_argument("--time-offset-at", type=float, default=1.0, help="... this many device seconds after START (default 1)")
@@ -715,6 +922,15 @@ def check_args(a) -> None:
             raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1)")
     if a.disconnect_after is not None and not a.disconnect_after >= 0:
         raise InputError("--disconnect-after must be a non-negative number of seconds")
+    if a.unplug_after is not None and not (math.isfinite(a.unplug_after) and a.unplug_after >= 0):
+        raise InputError("--unplug-after must be a non-negative number of seconds")
+    if not (math.isfinite(a.unplug_for) and 0 < a.unplug_for <= 3600):  # an hour: longer is a rig switched off
+        raise InputError(f"--unplug-for must lie in (0, 3600] seconds, got {a.unplug_for}")
+    # The files, before anything is loaded or opened (PtyPort and Record check again as they make them).
+    if a.link:
+        check_link(a.link)
+    if a.record and os.path.lexists(a.record):
+        raise InputError(f"--record {a.record} exists: a record is a log, give a new file name")
     if not abs(a.clock_drift_ppm) < 1e5:
         raise InputError("--clock-drift-ppm must lie within +-1e5")
 
@@ -730,9 +946,17 @@ def build_device(a, log=None) -> VirtualDevice:
                       device_kind=P.DEVICE_VIRTUAL, supports_faults=True,
                       encoder_bits=loop.encoder.params.bits, time_scale=a.speed)
     faults = FaultPlan(a.corrupt_every, a.drop_every, a.corrupt_prob, a.drop_prob, a.lose_commands_every,
-                       a.disconnect_after, a.clock_drift_ppm, a.time_offset, a.time_offset_at, a.seed)
-    port = PtyPort(a.link)
-    return VirtualDevice(core, loop, port, faults, Record(a.record), speed=a.speed, log=log)
+                       a.disconnect_after, a.clock_drift_ppm, a.time_offset, a.time_offset_at, a.seed,
+                       a.unplug_after, a.unplug_for)
+    record = Record(a.record)
+    try:
+        port = PtyPort(a.link)
+    except BaseException:
+        record.close()
+        if record.path is not None:
+            record.path.unlink()  # the header only, made a moment ago by this process: no record of anything
+        raise
+    return VirtualDevice(core, loop, port, faults, record, speed=a.speed, log=log)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,7 +6,6 @@ Prints, per estimator and wave type, the RMS and maximum angle error [rad].
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import filters
-from twin.cli import run_main
+from twin.cli import Parser, run_main
 from twin.errors import InputError
 from twin.runs import read_meta
 
@@ -27,6 +26,8 @@ def read_sensor_yaml(path: Path) -> dict[str, float]:
         lines = path.read_text().splitlines()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read as text ({getattr(e, 'strerror', None) or e})") from None
     for line in lines:
         key, sep, value = line.partition(":")
         if not sep or line.startswith((" ", "#")):
@@ -51,6 +52,28 @@ def _rows_from_parquet(path: Path) -> tuple[np.ndarray, np.ndarray]:
             np.column_stack([ts, *(col[n] for n in GROUNDTRUTH_COLUMNS)]))
 
 
+def _numbers(path: Path) -> np.ndarray:
+    """A EuRoC CSV's rows as numbers (the header is a # comment); a damaged file is one InputError line."""
+    try:
+        rows = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not a EuRoC CSV of numbers ({str(e).splitlines()[0][:120]})") from None
+    if rows.shape[1] < 7:
+        raise InputError(f"{path}: expected at least 7 columns, got {rows.shape[1]}")
+    return rows
+
+
+def _manifest_runs(manifest: Path) -> list[dict]:
+    """The runs a dataset's manifest.json lists, each with the keys evaluate reads."""
+    try:
+        runs = json.loads(manifest.read_text())["runs"]
+        if not isinstance(runs, list) or not all(isinstance(r, dict) and {"folder", "wave", "split"} <= r.keys() for r in runs):
+            raise TypeError
+    except (OSError, ValueError, KeyError, TypeError):
+        raise InputError(f"{manifest}: not a dataset manifest (expected JSON with a 'runs' list, as twin.dataset writes)") from None
+    return runs
+
+
 def load_run(folder: Path, imu_parquet: Path | None = None) -> dict:
     """A run's IMU samples, ground truth and noise figures: from its mav0 CSV files, or from a
     dataset's IMU Parquet file where the run folder has none (a dataset built without --csv)."""
@@ -65,8 +88,7 @@ def load_run(folder: Path, imu_parquet: Path | None = None) -> dict:
         for f in (imu_csv, gt_csv):
             if not f.exists():
                 raise InputError(f"{folder}: no {f.relative_to(folder)} (evaluation needs IMU data and ground truth)")
-        imu = np.loadtxt(imu_csv, delimiter=",", comments="#", ndmin=2)
-        gt = np.loadtxt(gt_csv, delimiter=",", comments="#", ndmin=2)
+        imu, gt = _numbers(imu_csv), _numbers(gt_csv)
     if len(imu) < 10 or len(gt) != len(imu):
         raise InputError(f"{folder}: IMU and ground truth must have the same, at least 10, samples")
     y = read_sensor_yaml(folder / "mav0/imu0/sensor.yaml")
@@ -99,7 +121,7 @@ def dataset_runs(root: Path, split: str) -> list[tuple[Path, str, Path | None]]:
     manifest = root / "manifest.json"
     if not manifest.exists():
         raise InputError(f"{root}: neither a run folder (meta.json) nor a dataset (manifest.json)")
-    runs = json.loads(manifest.read_text())["runs"]
+    runs = _manifest_runs(manifest)
     chosen = [(root / r["folder"], r["wave"], root / r["imu"] if "imu" in r else None) for r in runs if r["split"] == split]
     if not chosen:
         raise InputError(f"{manifest}: no runs in the '{split}' split")
@@ -107,7 +129,7 @@ def dataset_runs(root: Path, split: str) -> list[tuple[Path, str, Path | None]]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m twin.filters", description=__doc__.splitlines()[0])
+    parser = Parser(prog="python -m twin.filters", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     ev = sub.add_parser("evaluate", help="RMS and max error of each baseline over a dataset's split or a run")
     ev.add_argument("dir", help="dataset folder (manifest.json) or run folder")

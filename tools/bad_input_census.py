@@ -1,0 +1,179 @@
+"""Run the bad inputs of issue 18 against a checkout and count the outcomes (developer script).
+
+    python tools/bad_input_census.py                      # this checkout
+    python tools/bad_input_census.py --repo /tmp/old      # another revision's checkout, for before/after
+
+Each case makes its files in a fresh folder, runs one command there as a
+user would (``python -m twin.X`` or a tools/ script of REPO, with REPO first
+on PYTHONPATH) and sorts what happened into one outcome:
+
+    refused    exit 2 (130 for Ctrl-C), one line on stderr, no traceback, every file as it was, nothing new
+    done       a run that should work did (exit 0, or 3 for a capture cut short)
+    traceback  a Python traceback on stderr
+    lost       a file the user had is changed or gone
+    wrong      exit 0 (or a PASS) where the input should have been refused; or bytes left half-written
+    hang       no answer within the case's time limit
+
+The cases follow the issue's numbered items (the item is the case name's
+first number). Prints one line per case and the counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def snapshot(root: Path) -> dict[str, bytes | str]:
+    out: dict[str, bytes | str] = {}
+    for p in sorted(root.rglob("*")):
+        key = str(p.relative_to(root))
+        out[key] = os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else "<dir>"
+    return out
+
+
+def params(repo: Path, name: str) -> str:
+    return (repo / "assets" / "params" / f"{name}.toml").read_text()
+
+
+def edit(text: str, key: str, value: str) -> str:
+    return "\n".join(f"{key} = {value}" if line.split("=")[0].strip() == key else line for line in text.splitlines()) + "\n"
+
+
+RUN = ["-m", "twin.run", "--duration", "0.5", "--quiet"]
+GARBAGE = bytes((i * 167 + 91) % 256 for i in range(3000))  # fixed bytes, not UTF-8 from the first
+
+
+def cases(repo: Path):
+    """(name, setup(folder), argv, expect 'refuse' | 'done'): every file setup makes must stay as it was."""
+    def files(**content):
+        def setup(d: Path):
+            for name, value in content.items():
+                path = d / name.replace("__", "/")
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(value if isinstance(value, bytes) else value.encode())
+        return setup
+
+    def run_folder(name):
+        def setup(d: Path):
+            subprocess.run([sys.executable, *RUN, "--out", name], cwd=d, env=env(repo), capture_output=True, check=True)
+        return setup
+
+    def both(*steps):
+        def setup(d: Path):
+            for s in steps:
+                s(d)
+        return setup
+
+    def swapped_trace(d: Path):
+        run_folder("a")(d)
+        lines = (d / "a" / "trace.csv").read_text().splitlines()
+        lines[100], lines[101] = lines[101], lines[100]
+        (d / "a" / "trace.csv").write_text("\n".join(lines) + "\n")
+
+    user = files(**{"runs__notes.txt": "mine\n", "runs__mine__data.bin": bytes(range(256))})
+    dataset_toml = params(repo, "dataset")
+    yield "1 run --out a folder of runs", user, [*RUN, "--out", "runs"], "refuse"
+    yield "1 run --out a file", files(**{"report.pdf": "%PDF mine"}), [*RUN, "--out", "report.pdf"], "refuse"
+    yield "1 compare --out a folder of runs", both(user, run_folder("a")), ["-m", "twin.compare", "a", "a", "--out", "runs"], "refuse"
+    yield "2 virtual_device --link a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--link", "f.txt", "--exit-after", "1"], "refuse"
+    yield "2 virtual_device --record a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--record", "f.txt", "--exit-after", "1"], "refuse"
+    yield "3 profile --out X.json", files(**{"p.json": "{}"}), ["-m", "twin.profile", "--out", "p.json"], "refuse"
+    yield "3 profile --out a user's CSV", files(**{"ship.csv": "t,x\n0,1\n"}), ["-m", "twin.profile", "--out", "ship.csv"], "refuse"
+    yield "3 profile --plot into no folder", files(), ["-m", "twin.profile", "--out", "p.csv", "--plot", "no/p.png"], "refuse"
+    yield ("6 dataset config refused in the worker", files(**{"bad.toml": dataset_toml.replace("duration_s = 20.0", "duration_s = 1e12")}),
+           ["-m", "twin.dataset", "--runs", "1", "--workers", "1", "--out", "ds", "--config", "bad.toml"], "refuse")
+    yield "7 run a CSV beyond +-pi", files(**{"far.csv": "time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n"}), [*RUN[:-2], "--quiet", "--profile", "far.csv", "--out", "r"], "refuse"
+    yield "7 upload a CSV beyond +-pi", files(**{"far.csv": "time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n"}), ["-m", "twin.upload", "--port", "/dev/no-such", "--profile", "far.csv"], "refuse"
+    yield ("7 run with infeasible --wave-params", files(**{"w.toml": edit(params(repo, "waves"), "moment_amplitude_n_m", "5.0e10")}),
+           ["-m", "twin.run", "--quiet", "--wave-params", "w.toml", "--out", "r"], "refuse")
+    yield "8 compare a trace going back", swapped_trace, ["-m", "twin.compare", "a", "a", "--out", "cmp"], "refuse"
+    yield ("9 run a diverging motor", files(**{"m.toml": edit(params(repo, "motor"), "inductance_h", "1e-300")}),
+           [*RUN, "--motor-params", "m.toml", "--out", "r"], "refuse")
+    yield "10 run an Excel CSV (BOM)", files(**{"p.csv": "\ufefftime_s,angle_rad\r\n0,0\r\n1,0.1\r\n2,0\r\n"}), ["-m", "twin.run", "--quiet", "--profile", "p.csv", "--out", "r"], "done"
+    for command, argv in (("run", [*RUN, "--out", "r"]), ("profile", ["-m", "twin.profile", "--out", "p.csv"]),
+                          ("upload", ["-m", "twin.upload", "--port", "/dev/no-such"]),
+                          ("capture", ["-m", "twin.capture", "--port", "/dev/no-such", "--out", "c"]),
+                          ("virtual_device", ["-m", "twin.virtual_device", "--exit-after", "1"])):
+        yield f"11 {command} --seed -1", files(), [*argv, "--seed", "-1"], "refuse"
+    for option in ("--motor-params", "--imu-params", "--gains", "--wave-params"):
+        yield f"11 run {option} binary", files(**{"b.toml": GARBAGE}), [*RUN, option, "b.toml", "--out", "r"], "refuse"
+    yield "11 run a CSV field over 128 KiB", files(**{"p.csv": "time_s,angle_rad\n0," + "1" * 140_000 + "\n1,0\n"}), ["-m", "twin.run", "--profile", "p.csv", "--out", "r"], "refuse"
+    yield "11 run --duration 1e12", files(), ["-m", "twin.run", "--quiet", "--duration", "1e12", "--out", "r"], "refuse"
+    yield "11 profile --out a folder", files(**{"pd__keep.txt": "mine"}), ["-m", "twin.profile", "--out", "pd"], "refuse"
+    yield "11 run --out .", files(**{"keep.txt": "mine"}), [*RUN, "--out", "."], "refuse"
+    yield "11 dataset split = 3", files(**{"c.toml": "split = 3\n" + dataset_toml.split("[split]")[0]}), ["-m", "twin.dataset", "--runs", "1", "--out", "ds", "--config", "c.toml"], "refuse"
+    yield "11 dataset --out a file", files(**{"n.txt": "mine"}), ["-m", "twin.dataset", "--runs", "1", "--out", "n.txt"], "refuse"
+    yield "11 capture .cap header a JSON list", files(**{"x.cap": b"TWINCAP1\n[1, 2]\n"}), ["-m", "twin.capture", "--from-raw", "x.cap", "--out", "c"], "refuse"
+    yield "11 capture .cap header of wrong types", files(**{"x.cap": b'TWINCAP1\n{"duration_s": "long", "seed": "x"}\n'}), ["-m", "twin.capture", "--from-raw", "x.cap", "--out", "c"], "refuse"
+    yield ("11 import_log mapping map = 3", files(**{"log.csv": "time_s,theta\n0,0\n0.01,0.001\n", "m.toml": "map = 3\n"}),
+           ["-m", "twin.import_log", "log.csv", "--mapping", "m.toml", "--out", "i"], "refuse")
+    yield "11 filters evaluate a garbage manifest", files(**{"ds__manifest.json": GARBAGE}), ["-m", "twin.filters", "evaluate", "ds"], "refuse"
+    yield "11 allan a garbage CSV", files(**{"imu.csv": GARBAGE}), [str(repo / "tools" / "allan.py"), "imu.csv", "--out", "a"], "refuse"
+    yield "11 run Ctrl-C while importing", files(), ["-m", "twin.run", "--quiet", "--out", "r", "#SIGINT 0.2"], "refuse"
+    yield "12 run --duration 1e7", files(), ["-m", "twin.run", "--quiet", "--duration", "1e7", "--out", "r"], "refuse"
+
+
+def env(repo: Path) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(repo), "TWIN_CACHE_DIR": str(Path(tempfile.gettempdir()) / f"census-cache-{os.getuid()}")}
+
+
+def outcome(repo: Path, setup, argv: list[str], expect: str, limit_s: float) -> str:
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        setup(d)
+        before = snapshot(d)
+        sigint = [a for a in argv if a.startswith("#SIGINT")]
+        argv = [a for a in argv if not a.startswith("#")]
+        proc = subprocess.Popen([sys.executable, *argv], cwd=d, env=env(repo), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+        try:
+            if sigint:
+                time.sleep(float(sigint[0].split()[1]))
+                proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=limit_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            return "hang"
+        after = snapshot(d)
+        code = proc.returncode
+    if "Traceback" in err:
+        return "traceback"
+    if any(k not in after or after[k] != v for k, v in before.items()):
+        return "lost"
+    if expect == "done":
+        return "done" if code in (0, 3) else "wrong"
+    lines = err.strip().splitlines()
+    if code in (2, 130) and len(lines) == 1 and after.keys() == before.keys():
+        return "refused"
+    return "wrong"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="tools/bad_input_census.py", description=__doc__.splitlines()[0])
+    p.add_argument("--repo", default=str(REPO), help="the checkout to try (default this one)")
+    p.add_argument("--limit-s", type=float, default=60.0, help="seconds before a case counts as a hang (default 60)")
+    a = p.parse_args(argv)
+    repo = Path(a.repo).resolve()
+    counts: Counter = Counter()
+    all_cases = list(cases(repo))
+    for k, (name, setup, args, expect) in enumerate(all_cases, 1):
+        got = outcome(repo, setup, args, expect, a.limit_s)
+        counts[got] += 1
+        print(f"{k:2d}/{len(all_cases)}  {got:9s}  {name}", flush=True)
+    print(f"{repo}: {len(all_cases)} cases: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
