@@ -54,7 +54,12 @@ GARBAGE = bytes((i * 167 + 91) % 256 for i in range(3000))  # fixed bytes, not U
 
 
 def cases(repo: Path):
-    """(name, setup(folder), argv, expect 'refuse' | 'done'): every file setup makes must stay as it was."""
+    """(name, setup(folder), argv, expect 'refuse' | 'done'[, what a refusal must mention]).
+
+    Every file setup makes must stay as it was. A refusal that does not name
+    the case's fault (upload refused for its missing port, say, not for the
+    profile) is no refusal of the fault: "wrong".
+    """
     def files(**content):
         def setup(d: Path):
             for name, value in content.items():
@@ -85,18 +90,18 @@ def cases(repo: Path):
     yield "1 run --out a folder of runs", user, [*RUN, "--out", "runs"], "refuse"
     yield "1 run --out a file", files(**{"report.pdf": "%PDF mine"}), [*RUN, "--out", "report.pdf"], "refuse"
     yield "1 compare --out a folder of runs", both(user, run_folder("a")), ["-m", "twin.compare", "a", "a", "--out", "runs"], "refuse"
-    yield "2 virtual_device --link a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--link", "f.txt", "--exit-after", "1"], "refuse"
-    yield "2 virtual_device --record a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--record", "f.txt", "--exit-after", "1"], "refuse"
+    yield "2 virtual_device --link a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--link", "f.txt", "--exit-after", "1"], "refuse", "f.txt"
+    yield "2 virtual_device --record a file", files(**{"f.txt": "mine\n"}), ["-m", "twin.virtual_device", "--record", "f.txt", "--exit-after", "1"], "refuse", "f.txt"
     yield "3 profile --out X.json", files(**{"p.json": "{}"}), ["-m", "twin.profile", "--out", "p.json"], "refuse"
     yield "3 profile --out a user's CSV", files(**{"ship.csv": "t,x\n0,1\n"}), ["-m", "twin.profile", "--out", "ship.csv"], "refuse"
     yield "3 profile --plot into no folder", files(), ["-m", "twin.profile", "--out", "p.csv", "--plot", "no/p.png"], "refuse"
     yield ("6 dataset config refused in the worker", files(**{"bad.toml": dataset_toml.replace("duration_s = 20.0", "duration_s = 1e12")}),
            ["-m", "twin.dataset", "--runs", "1", "--workers", "1", "--out", "ds", "--config", "bad.toml"], "refuse")
     yield "7 run a CSV beyond +-pi", files(**{"far.csv": "time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n"}), [*RUN[:-2], "--quiet", "--profile", "far.csv", "--out", "r"], "refuse"
-    yield "7 upload a CSV beyond +-pi", files(**{"far.csv": "time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n"}), ["-m", "twin.upload", "--port", "/dev/no-such", "--profile", "far.csv"], "refuse"
+    yield "7 upload a CSV beyond +-pi", files(**{"far.csv": "time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n"}), ["-m", "twin.upload", "--port", "/dev/no-such", "--profile", "far.csv"], "refuse", "pi"
     yield ("7 run with infeasible --wave-params", files(**{"w.toml": edit(params(repo, "waves"), "moment_amplitude_n_m", "5.0e10")}),
            ["-m", "twin.run", "--quiet", "--wave-params", "w.toml", "--out", "r"], "refuse")
-    yield "8 compare a trace going back", swapped_trace, ["-m", "twin.compare", "a", "a", "--out", "cmp"], "refuse"
+    yield "8 compare a trace going back", swapped_trace, ["-m", "twin.compare", "a", "a", "--out", "cmp"], "refuse", "back"
     yield ("9 run a diverging motor", files(**{"m.toml": edit(params(repo, "motor"), "inductance_h", "1e-300")}),
            [*RUN, "--motor-params", "m.toml", "--out", "r"], "refuse")
     yield "10 run an Excel CSV (BOM)", files(**{"p.csv": "\ufefftime_s,angle_rad\r\n0,0\r\n1,0.1\r\n2,0\r\n"}), ["-m", "twin.run", "--quiet", "--profile", "p.csv", "--out", "r"], "done"
@@ -104,7 +109,7 @@ def cases(repo: Path):
                           ("upload", ["-m", "twin.upload", "--port", "/dev/no-such"]),
                           ("capture", ["-m", "twin.capture", "--port", "/dev/no-such", "--out", "c"]),
                           ("virtual_device", ["-m", "twin.virtual_device", "--exit-after", "1"])):
-        yield f"11 {command} --seed -1", files(), [*argv, "--seed", "-1"], "refuse"
+        yield f"11 {command} --seed -1", files(), [*argv, "--seed", "-1"], "refuse", "--seed"
     for option in ("--motor-params", "--imu-params", "--gains", "--wave-params"):
         yield f"11 run {option} binary", files(**{"b.toml": GARBAGE}), [*RUN, option, "b.toml", "--out", "r"], "refuse"
     yield "11 run a CSV field over 128 KiB", files(**{"p.csv": "time_s,angle_rad\n0," + "1" * 140_000 + "\n1,0\n"}), ["-m", "twin.run", "--profile", "p.csv", "--out", "r"], "refuse"
@@ -127,7 +132,7 @@ def env(repo: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(repo), "TWIN_CACHE_DIR": str(Path(tempfile.gettempdir()) / f"census-cache-{os.getuid()}")}
 
 
-def outcome(repo: Path, setup, argv: list[str], expect: str, limit_s: float) -> str:
+def outcome(repo: Path, setup, argv: list[str], expect: str, must_say: str = "", *, limit_s: float) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         setup(d)
@@ -154,7 +159,7 @@ def outcome(repo: Path, setup, argv: list[str], expect: str, limit_s: float) -> 
     if expect == "done":
         return "done" if code in (0, 3) else "wrong"
     lines = err.strip().splitlines()
-    if code in (2, 130) and len(lines) == 1 and after.keys() == before.keys():
+    if code in (2, 130) and len(lines) == 1 and after.keys() == before.keys() and must_say in lines[0]:
         return "refused"
     return "wrong"
 
@@ -167,8 +172,8 @@ def main(argv=None) -> int:
     repo = Path(a.repo).resolve()
     counts: Counter = Counter()
     all_cases = list(cases(repo))
-    for k, (name, setup, args, expect) in enumerate(all_cases, 1):
-        got = outcome(repo, setup, args, expect, a.limit_s)
+    for k, (name, setup, args, *expect) in enumerate(all_cases, 1):
+        got = outcome(repo, setup, args, *expect, limit_s=a.limit_s)
         counts[got] += 1
         print(f"{k:2d}/{len(all_cases)}  {got:9s}  {name}", flush=True)
     print(f"{repo}: {len(all_cases)} cases: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
