@@ -1,6 +1,6 @@
 """`python -m twin.dataset`: many twin runs for Kalman / particle filter work, with splits.
 
-    python -m twin.dataset --runs 200 --out data/ [--workers 2] [--config FILE] [--csv]
+    python -m twin.dataset --runs 200 --out data/ [--workers 2] [--config FILE] [--csv] [--export mcap]
 
 DIR/
   dataset.json           the configuration and seed (a rerun must match it)
@@ -15,6 +15,10 @@ DIR/
                          the loop's trace rows (trace.csv)
   profile/split=SPLIT/run_0000.parquet
                          the 10 ms motion table (profile.csv)
+  mcap/run_0000.mcap     with --export mcap: the run as ROS 2 messages (twin.export,
+                         docs/exports.md); one flat folder, since a run's split changes
+                         when the dataset grows, and not beside the Parquet files, which
+                         pyarrow reads as one table only while the folder holds nothing else
 
 The Parquet files hold every number the CSV files would: formatting 14 MB of
 CSV per 20 s run is skipped unless --csv asks for it (runs longer than
@@ -219,6 +223,7 @@ def run_outcome(root: Path, index: int) -> dict[str, Any]:
 
 
 IMU_DIR = "imu"
+MCAP_DIR = "mcap"  # --export mcap
 TABLES = ("imu", "trace", "profile")  # one Hive-partitioned Parquet folder each
 # The columns of each run's Parquet files, after run, wave and axis.
 IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
@@ -327,8 +332,13 @@ def pieces_from_folder(root: Path, run: dict[str, Any]) -> None:
     write_piece(root, run, rows_table(run, _float_columns(folder / "profile.csv")), "profile")
 
 
-def build_run(root: str, run: dict[str, Any], csv: bool = False) -> dict[str, Any]:
-    """Make one run folder and its Parquet files (in a worker process). Returns the run with its wall time."""
+def mcap_path(root: Path, index: int) -> Path:
+    return root / MCAP_DIR / f"run_{index:04d}.mcap"
+
+
+def build_run(root: str, run: dict[str, Any], csv: bool = False, export: str | None = None) -> dict[str, Any]:
+    """Make one run folder and its Parquet files (in a worker process), and its MCAP file with export="mcap".
+    Returns the run with its wall time."""
     from twin import run as twin_run
 
     root_p = Path(root)
@@ -351,6 +361,11 @@ def build_run(root: str, run: dict[str, Any], csv: bool = False) -> dict[str, An
         write_piece(root_p, run, imu_table(run, s.timestamps_ns(), imu_cols, gt, s.raw))
         write_piece(root_p, run, rows_table(run, result.trace_columns), "trace")
         write_piece(root_p, run, rows_table(run, result.profile_columns), "profile")
+    if export == "mcap":  # from the same arrays (a streamed run: from its CSV files)
+        from twin import export as twin_export
+
+        mcap_path(root_p, run["index"]).parent.mkdir(exist_ok=True)
+        twin_export.write(twin_export.from_run_result(result), "mcap", mcap_path(root_p, run["index"]))
     return {**run, "wall_s": time.perf_counter() - t0}
 
 
@@ -397,7 +412,7 @@ def connect_ray(address: str | None):
     return ray
 
 
-def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]], csv: bool = False):
+def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]], csv: bool = False, export: str | None = None):
     """Build the runs, yielding each as it completes: local process workers, or Ray tasks.
 
     With executor "ray", connect_ray has joined the cluster already. Each run
@@ -408,18 +423,18 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]],
         if not todo:
             return
         with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
-            futures = [pool.submit(build_run, str(root), r, csv) for r in todo]
+            futures = [pool.submit(build_run, str(root), r, csv, export) for r in todo]
             for fut in as_completed(futures):
                 yield fut.result()
         return
     import ray
 
-    def build_on_node(root_s: str, run: dict[str, Any], csv: bool) -> dict[str, Any]:
-        return {**build_run(root_s, run, csv), "node": ray.get_runtime_context().get_node_id()}
+    def build_on_node(root_s: str, run: dict[str, Any], csv: bool, export: str | None) -> dict[str, Any]:
+        return {**build_run(root_s, run, csv, export), "node": ray.get_runtime_context().get_node_id()}
 
     try:
         task = ray.remote(build_on_node)
-        pending = [task.remote(str(root.resolve()), r, csv) for r in todo]
+        pending = [task.remote(str(root.resolve()), r, csv, export) for r in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
@@ -461,9 +476,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--executor", default="local", help="local (process workers, default) or ray (DIR on a filesystem every node mounts at the same path)")
     parser.add_argument("--address", default=None, help="with --executor ray: the cluster's address (HOST:PORT); default: start a local one")
     parser.add_argument("--csv", action="store_true", help="also write each run's CSV files (as python -m twin.run does) beside its Parquet rows")
+    parser.add_argument("--export", default=None, help="mcap: also write each run as ROS 2 MCAP, DIR/mcap/run_NNNN.mcap (docs/exports.md)")
     args = parser.parse_args(argv)
     if args.executor not in ("local", "ray"):
         raise InputError(f"unknown executor '{args.executor}': use local or ray")
+    if args.export not in (None, "mcap"):
+        raise InputError(f"unknown --export '{args.export}': use mcap")
     if args.runs < 1:
         raise InputError(f"--runs must be at least 1, got {args.runs}")
     if args.workers < 1:
@@ -483,12 +501,15 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"{root}: holds runs up to run_{max(built):04d}; --runs must be at least {max(built) + 1} (or choose a new folder)")
     split_of = splits(cfg, args.runs)
     runs = [{**draw_run(cfg, i), "split": split_of[i]} for i in range(args.runs)]
-    todo = [r for r in runs if not complete(root, r["index"])]
+    # A run without the MCAP asked for is made again (the same bytes as before, from its seed).
+    todo = [r for r in runs if not complete(root, r["index"]) or (args.export and not mcap_path(root, r["index"]).exists())]
     for stale in (root / "runs").glob(".run_*"):  # a killed build's partial folders
         shutil.rmtree(stale, ignore_errors=True)
     for table in TABLES:  # and partial Parquet files
         for stale in (root / table).glob("*/.*.tmp"):
             stale.unlink()
+    for stale in (root / MCAP_DIR).glob(".*.tmp"):  # and MCAP files
+        stale.unlink()
     for stale in root.glob(".params.*"):  # and the parameter files of the runs it was making
         shutil.rmtree(stale, ignore_errors=True)
     for r in todo:  # and the Parquet files of a run it had not finished (made again below, in the run's split)
@@ -500,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
     done_sim_s = 0.0
     tty = sys.stderr.isatty()
     per_node: dict[str, int] = {}
-    for k, r in enumerate(execute(args.executor, args.workers, root, todo, args.csv), 1):
+    for k, r in enumerate(execute(args.executor, args.workers, root, todo, args.csv, args.export), 1):
         done_sim_s += r["duration_s"]
         if "node" in r:
             per_node[r["node"]] = per_node.get(r["node"], 0) + 1
@@ -521,6 +542,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": cfg,
         "runs": [{**r, "folder": str(run_folder(Path("."), r["index"])),
                   **{table: str(piece_path(Path("."), r["index"], r["split"], table)) for table in TABLES},
+                  **({"mcap": str(mcap_path(Path("."), r["index"]))} if mcap_path(root, r["index"]).exists() else {}),
                   **run_outcome(root, r["index"])} for r in runs],
     }
     with atomic_file(root / "manifest.json") as f:
