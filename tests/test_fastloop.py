@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import fastloop, plant, profile, run, simulate
+from twin import fastloop, loop, plant, profile, run
 from twin.chirp import chirp_command
 from twin.controller import SequenceController, load_controller
 from twin.encoder import Encoder, EncoderParams, load_encoder
@@ -19,7 +19,7 @@ PARAMS = load_controller(command_limit=plant.command_limit(MOTOR))
 NOISY = EncoderParams(bits=14, noise_rms_rad=1e-3, inl_amplitude_rad=5e-3, inl_phase_rad=0.3)
 
 
-def assert_same(a: simulate.Trace, b: simulate.Trace):
+def assert_same(a: loop.Trace, b: loop.Trace):
     """Identical cycles and step indices; every float within 1e-9 relative (in practice bit for bit)."""
     assert (a.cycles, a.finished, a.slip_cycles, a.saturated_cycles) == (b.cycles, b.finished, b.slip_cycles, b.saturated_cycles)
     assert a.trace.shape == b.trace.shape and a.sensors.shape == b.sensors.shape
@@ -33,7 +33,7 @@ def both(make_driver, enc_params, axis="pitch", **kw):
     out = []
     for fast in (False, True):
         driver, enc = make_driver(), Encoder(enc_params, np.random.default_rng(7))
-        out.append((simulate.run_loop(model, driver, enc, MOTOR, fast=fast, **kw), driver, enc))
+        out.append((loop.run_loop(model, driver, enc, MOTOR, fast=fast, **kw), driver, enc))
     return out
 
 
@@ -62,7 +62,7 @@ def test_looping_controller_and_max_cycles():
 def test_open_loop_playback_matches_python():
     t = np.arange(15000) / 10000.0
     command = 1.5 * chirp_command(t, duration_s=1.5)
-    (a, _, _), (b, pb, _) = both(lambda: simulate.CommandPlayback(command, PARAMS.command_limit), NOISY)
+    (a, _, _), (b, pb, _) = both(lambda: loop.CommandPlayback(command, PARAMS.command_limit), NOISY)
     assert a.finished and a.cycles == 15000 and pb.done and pb.k == 15000
     assert np.isnan(b.column("target_rad")).all() and (b.column("step_index") == -1).all()
     assert_same(a, b)
@@ -73,8 +73,8 @@ def test_progress_reported_at_the_same_cycles():
     calls = {False: [], True: []}
     model = plant.build_model("pitch", MOTOR)
     for fast in (False, True):
-        simulate.run_loop(model, SequenceController(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)),
-                          MOTOR, fast=fast, progress=lambda k, n, fast=fast: calls[fast].append((k, n)))
+        loop.run_loop(model, SequenceController(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)),
+                      MOTOR, fast=fast, progress=lambda k, n, fast=fast: calls[fast].append((k, n)))
     assert calls[False] == calls[True] and len(calls[True]) == 2
 
 
@@ -103,14 +103,14 @@ def test_auto_keeps_python_for_other_classes_and_env(monkeypatch):
     model = plant.build_model("pitch", MOTOR)
 
     def go(ctrl_cls, fast):
-        return simulate.run_loop(model, ctrl_cls(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast=fast)
+        return loop.run_loop(model, ctrl_cls(PARAMS, prof.angle_rad), Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast=fast)
 
     np.testing.assert_array_equal(go(Doubling, "auto").trace, go(Doubling, False).trace)
     with pytest.raises(TypeError):
         go(Doubling, True)
     expected = go(SequenceController, True).trace
     monkeypatch.setenv("TWIN_PYTHON_LOOP", "1")
-    monkeypatch.setattr(simulate, "_CompiledStepper", None)  # would fail if "auto" still chose it
+    monkeypatch.setattr(loop, "_CompiledStepper", None)  # would fail if "auto" still chose it
     np.testing.assert_array_equal(go(SequenceController, "auto").trace, expected)
 
 
@@ -132,10 +132,10 @@ def test_chunks_concatenate_to_the_one_piece_run(fast):
         return SequenceController(PARAMS, prof.angle_rad), Encoder(NOISY, np.random.default_rng(5))
 
     ctrl, enc = parts()
-    whole = simulate.run_loop(model, ctrl, enc, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]))
+    whole = loop.run_loop(model, ctrl, enc, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]))
     ctrl2, enc2 = parts()
-    chunks = list(simulate.iter_loop(model, ctrl2, enc2, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]),
-                                     chunk_cycles=3333, fast=fast))
+    chunks = list(loop.iter_loop(model, ctrl2, enc2, MOTOR, trace_every=7, initial_angle_rad=float(prof.angle_rad[0]),
+                                 chunk_cycles=3333, fast=fast))
     assert [c.first_cycle for c in chunks] == list(range(0, whole.cycles, 3333))
     np.testing.assert_array_equal(np.concatenate([c.trace for c in chunks]), whole.trace)
     np.testing.assert_array_equal(np.concatenate([c.sensors for c in chunks]), whole.sensors)
@@ -151,8 +151,8 @@ def test_a_windowed_table_steps_as_the_whole_table(fast):
     prof = src.whole()
     model = plant.build_model("roll", MOTOR)
     ctrl = SequenceController(PARAMS, prof.angle_rad)
-    whole = simulate.run_loop(model, ctrl, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
-                              initial_angle_rad=float(prof.angle_rad[0]))
+    whole = loop.run_loop(model, ctrl, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
+                          initial_angle_rad=float(prof.angle_rad[0]))
     asked = []
 
     def window(cs, entries):
@@ -160,8 +160,8 @@ def test_a_windowed_table_steps_as_the_whole_table(fast):
         return cs, src.rows(cs, entries).angle_rad
 
     ctrl2 = SequenceController(PARAMS, src.rows(0, 3).angle_rad, n_steps=src.n_rows)
-    chunks = list(simulate.iter_loop(model, ctrl2, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
-                                     initial_angle_rad=float(prof.angle_rad[0]), chunk_cycles=2500, fast=fast, window=window))
+    chunks = list(loop.iter_loop(model, ctrl2, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
+                                 initial_angle_rad=float(prof.angle_rad[0]), chunk_cycles=2500, fast=fast, window=window))
     assert whole.slip_cycles > 0  # the schedule waited, so steps and the clock part
     np.testing.assert_array_equal(np.concatenate([c.trace for c in chunks]), whole.trace)
     np.testing.assert_array_equal(np.concatenate([c.sensors for c in chunks]), whole.sensors)
@@ -210,10 +210,10 @@ def test_auto_falls_back_to_python_without_a_compiler(monkeypatch, capsys):
         raise fastloop.FastLoopUnavailable("no C compiler (test)")
 
     monkeypatch.setattr(fastloop, "load", unavailable)
-    monkeypatch.setattr(simulate, "_CompiledStepper", None)  # would fail if "auto" still chose it
+    monkeypatch.setattr(loop, "_CompiledStepper", None)  # would fail if "auto" still chose it
     prof = profile.model_profile("pitch", "regular", 0.3)
-    tr = simulate.run_loop(plant.build_model("pitch", MOTOR), SequenceController(PARAMS, prof.angle_rad),
-                           Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast="auto")
+    tr = loop.run_loop(plant.build_model("pitch", MOTOR), SequenceController(PARAMS, prof.angle_rad),
+                       Encoder(load_encoder(), np.random.default_rng(0)), MOTOR, fast="auto")
     assert tr.finished and "no C compiler (test); running the Python loop" in capsys.readouterr().err
 
 
@@ -237,7 +237,7 @@ def test_fatal_mujoco_error_raises_like_the_python_loop(tmp_path, monkeypatch):
     for fast in (False, True):
         ctl = SequenceController(PARAMS, np.full(10, 0.1))
         with pytest.raises(mujoco.FatalError) as err:
-            simulate.run_loop(model, ctl, Encoder(load_encoder(), np.random.default_rng(1)), MOTOR, fast=fast)
+            loop.run_loop(model, ctl, Encoder(load_encoder(), np.random.default_rng(1)), MOTOR, fast=fast)
         out.append((str(err.value), ctl.cycles, ctl.cs, ctl.mc))
     assert "mj_stackAlloc: out of memory" in out[0][0]
     assert out[0] == out[1]

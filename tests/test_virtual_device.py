@@ -226,19 +226,25 @@ def test_time_offset(device_factory, tmp_path):
 
 
 def test_clock_drift(device_factory, tmp_path):
-    dev = device_factory("--clock-drift-ppm", "20000", speed=2.0)
-    upload_profile(dev.path)
-    out = tmp_path / "hw"
-    assert run_capture(dev.path, out, "--duration", "5") == 0
-    m = meta(out)
-    assert check_against_record(out, dev) == {"none": 5000}
-    drift = m["capture"]["clock"]["drift_ppm"]
-    # Against the host, after the device's --speed; the bound is what this capture's observed lateness
-    # allows (about 4000 ppm on a quiet machine, more when the device falls behind on a loaded one).
-    bound = drift_bound_ppm(out, dev.record, 20000)
-    assert abs(drift - 20000) <= bound, (drift, bound)
-    assert bound < 10000, f"too late to tell the clock ({bound:.0f} ppm): the host starved the device"
-    print(f"\ndevice clock: {drift:+.0f} ppm for +20000 (bound {bound:.0f})")
+    # A capture in which the host starved the device (a loaded machine: the bound below grows past
+    # 10000 ppm) cannot tell the clock; it is tried again, at most three times in all.
+    for attempt in range(3):
+        dev = device_factory("--clock-drift-ppm", "20000", speed=2.0, name=f"dev{attempt}")
+        upload_profile(dev.path)
+        out = tmp_path / f"hw{attempt}"
+        assert run_capture(dev.path, out, "--duration", "5") == 0
+        m = meta(out)
+        assert check_against_record(out, dev) == {"none": 5000}
+        drift = m["capture"]["clock"]["drift_ppm"]
+        # Against the host, after the device's --speed; the bound is what this capture's observed lateness
+        # allows (about 4000 ppm on a quiet machine, more when the device falls behind on a loaded one).
+        bound = drift_bound_ppm(out, dev.record, 20000)
+        assert abs(drift - 20000) <= bound, (drift, bound)
+        if bound < 10000:
+            break
+        dev.stop()  # its thread would take a share of the next try's time
+    assert bound < 10000, f"too late to tell the clock ({bound:.0f} ppm) in 3 captures: the host starved the device"
+    print(f"\ndevice clock: {drift:+.0f} ppm for +20000 (bound {bound:.0f}, capture {attempt + 1})")
     assert m["fault_counts"]["clock_drift"] == 1
 
 
@@ -360,7 +366,13 @@ def test_capture_ends_with_the_profile(device_factory, tmp_path):
     out = tmp_path / "hw"
     assert run_capture(dev.path, out) == 0  # no --duration: until the device reports the end
     m = meta(out)
-    assert m["capture"]["end"] == "finished" and m["faults"] == []
+    assert m["capture"]["end"] == "finished"
+    # No fault, but one: on a loaded machine the device (8x real time) falls behind and the capture rightly
+    # flags its clock; allowed only where this capture's own lateness bounds the estimate beyond the limit.
+    for fault in m["faults"]:
+        assert fault["kind"] == "clock_drift", m["faults"]
+        bound = drift_bound_ppm(out, dev.record, 0.0)
+        assert bound > fault["limit_ppm"] and abs(fault["drift_ppm"]) <= bound, (fault, bound)
     tel = np.genfromtxt(out / "telemetry.csv", delimiter=",", names=True)
     # 201 table points of 10 ms: 2010 running frames (more by the schedule's slip,
     # within the 20 ms the rig is held to: the device's plant has the shipped

@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from twin import plant, profile, run, simulate  # noqa: E402
+from twin import loop, plant, profile, run  # noqa: E402
 from twin.controller import SequenceController, load_controller  # noqa: E402
 from twin.encoder import Encoder, load_encoder  # noqa: E402
 
@@ -98,8 +98,8 @@ def main(argv=None) -> int:
 
     def closed_loop(fast):
         c = SequenceController(params, prof.angle_rad)
-        simulate.run_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor, fast=fast,
-                          initial_angle_rad=float(prof.angle_rad[0]))
+        loop.run_loop(model, c, Encoder(enc_params, np.random.default_rng(0)), motor, fast=fast,
+                      initial_angle_rad=float(prof.angle_rad[0]))
 
     tmp = Path(tempfile.mkdtemp())
 
@@ -114,8 +114,8 @@ def main(argv=None) -> int:
     def empty_process():  # the interpreter with twin.run's imports and nothing run: the floor of a process
         subprocess.run([sys.executable, "-c", "import twin.run"], check=True, capture_output=True)
 
-    simulate.run_loop(model, SequenceController(params, prof.angle_rad), Encoder(enc_params, np.random.default_rng(0)),
-                      motor, max_cycles=10, fast=True)  # build (or find) the compiled loop before timing it
+    loop.run_loop(model, SequenceController(params, prof.angle_rad), Encoder(enc_params, np.random.default_rng(0)),
+                  motor, max_cycles=10, fast=True)  # build (or find) the compiled loop before timing it
     t_c = best(bare_c, args.repeat)
     t_py = best(bare_python, args.repeat)
     fig = {}

@@ -42,7 +42,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from twin import plant, profile, simulate  # noqa: E402
+from twin import loop, plant, profile  # noqa: E402
 from twin.controller import ControllerParams, SequenceController, load_controller  # noqa: E402
 from twin.encoder import Encoder, load_encoder  # noqa: E402
 from twin.errors import InputError  # noqa: E402
@@ -184,8 +184,8 @@ def record_counts(axis: str, wave: str, duration_s: float, seed: int = 0,
     model = plant.build_model(axis, motor, plant.load_mount())
     encoder = Encoder(enc_params, np.random.default_rng(seed))
     controller = SequenceController(params, prof.angle_rad)
-    trace = simulate.run_loop(model, controller, encoder, motor, trace_every=1,
-                              initial_angle_rad=float(prof.angle_rad[0]))
+    trace = loop.run_loop(model, controller, encoder, motor, trace_every=1,
+                          initial_angle_rad=float(prof.angle_rad[0]))
     # encoder_rad is count * step exactly (Encoder.read), so rounding recovers the count.
     counts = np.round(trace.column("encoder_rad") / enc_params.step_rad).astype(np.int64) % COUNTS
     return prof.angle_rad, counts
@@ -443,12 +443,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {out / 'table.csv'} ({len(table)} steps) and {out / 'encoder.csv'} ({len(counts)} cycles)")
             return 0
         if args.cmd == "edge":
-            for name, (table, counts, loop) in edge_cases().items():
+            for name, (table, counts, looped) in edge_cases().items():
                 out = Path(args.out) / name
                 out.mkdir(parents=True, exist_ok=True)
                 write_table_csv(out / "table.csv", table)
                 write_counts_csv(out / "encoder.csv", counts)
-                print(f"wrote {out}/table.csv, encoder.csv" + ("  (replay with --loop)" if loop else ""))
+                print(f"wrote {out}/table.csv, encoder.csv" + ("  (replay with --loop)" if looped else ""))
             return 0
         table = read_column(Path(args.table), "angle_rad")
         counts = read_column(Path(args.encoder), "count").astype(np.int64)

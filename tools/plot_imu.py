@@ -48,7 +48,7 @@ def load_imu_run(folder: str) -> dict:
 
 
 def bandwidth_runs() -> list[dict]:
-    from twin import plant, profile, simulate
+    from twin import loop, plant, profile
     from twin.controller import SequenceController, load_controller
     from twin.encoder import Encoder, load_encoder
 
@@ -56,7 +56,7 @@ def bandwidth_runs() -> list[dict]:
     model = plant.build_model("pitch", motor)
     prof = profile.model_profile("pitch", "regular", 20.0)
     controller = SequenceController(load_controller(command_limit=plant.command_limit(motor)), prof.angle_rad)
-    trace = simulate.run_loop(model, controller, Encoder(load_encoder(), np.random.default_rng(0)), motor)
+    trace = loop.run_loop(model, controller, Encoder(load_encoder(), np.random.default_rng(0)), motor)
     t, gyro, accel = trace.full_time_s, trace.sensor("gyro"), trace.sensor("accel")
     base = imu.ideal(imu.load_imu())
     runs = []

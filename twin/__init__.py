@@ -7,6 +7,19 @@ Each stage is a module of its own; the numerics import no I/O or plotting.
 
 __version__ = "0.1.0"
 
+# The library API (twin/api.py, twin/rigparams.py), imported on first use: `import twin` alone loads
+# no MuJoCo, so that a command's start stays as light as it is.
+_API = {"simulate": "twin.api", "Run": "twin.api", "Params": "twin.rigparams", "load_params": "twin.rigparams"}
+__all__ = ["simulate", "Run", "Params", "load_params"]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'twin' has no attribute {name!r}")
+
 
 def _quiet_interrupt_while_starting() -> None:
     """A command stopped by Ctrl-C while it is still importing (mujoco, numpy: a second or more) says one line.

@@ -42,7 +42,7 @@ optional dependencies (absl and others, the ``mujoco[sysid]`` extra) are not
 installed here: ``import mujoco.sysid`` leaves an empty namespace; (b) it fits
 MJCF parameters by open-loop rollouts (mujoco.rollout, no Python callbacks),
 while friction only shows in closed loop with the 10 kHz sequence controller
-and the encoder in the loop, which twin.simulate runs step by step; (c) the
+and the encoder in the loop, which twin.loop runs step by step; (c) the
 motor's part is three numbers of a linear transfer function that
 twin.identify already fits (and checks against eq. 16). The torque balance
 needs no rollout at all, and the replicas run the very loop the twin runs.
@@ -55,7 +55,7 @@ import math
 
 import numpy as np
 
-from twin import allan, identify, plant, rundata, simulate
+from twin import allan, identify, loop, plant, rundata
 from twin.errors import InputError
 
 
@@ -251,15 +251,15 @@ def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, m
     controller = load_controller(None, None, command_limit=plant.command_limit(motor))
     if profile_name == "chirp":  # open loop, as twin.run plays it
         t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
-        driver = simulate.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller.command_limit)
+        driver = loop.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller.command_limit)
     else:
         driver = SequenceController(controller, prof.angle_rad)
     if encoder_seed is None:
         encoder_seed, _ = np.random.SeedSequence(seed).spawn(2)
     # The compiled loop where it builds: the Python loop's trace bit for bit (tests/test_fastloop.py), at half the cost.
-    trace = simulate.run_loop(plant.build_model(axis, motor, mount), driver,
-                              Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
-                              initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
+    trace = loop.run_loop(plant.build_model(axis, motor, mount), driver,
+                          Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
+                          initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
     return {"time_s": trace.time_s, "encoder_rad": trace.column("encoder_rad"),
             "rate_rad_s": trace.column("rate_rad_s"), "command": trace.column("command")}
 

@@ -53,14 +53,12 @@ hive_partitioning=True)``; a filter on split reads only that folder.
 from __future__ import annotations
 
 import contextlib
-import io
+import dataclasses
 import json
 import multiprocessing
 import os
-import re
 import shutil
 import sys
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -70,7 +68,7 @@ import numpy as np
 
 from twin.cli import Parser, atomic_file, release_claims, run_main
 from twin.errors import InputError
-from twin.params import default_path, read_toml, set_keys
+from twin.params import default_path, read_toml
 
 # What a configuration may name, and the kind of each (see assets/params/dataset.toml).
 CHOICES = {"wave": ("regular", "irregular"), "axis": ("pitch", "roll"), "spectrum": ("jonswap", "pierson-moskowitz")}
@@ -172,41 +170,18 @@ def splits(cfg: dict[str, Any], n_runs: int) -> list[str]:
     return out
 
 
-def _scaled_list(text: str, key: str, factor: float) -> str:
-    m = re.search(rf"(?m)^{key} = \[(.*)\]", text)
-    values = [float(v) * factor for v in m.group(1).split(",")]
-    return "[" + ", ".join(repr(v) for v in values) + "]"
-
-
-def parameter_files(run: dict[str, Any], folder: Path) -> list[str]:
-    """Write the run's parameter files (the shipped ones with the drawn values) and return twin.run's flags."""
-    args = []
-    waves = default_path("waves").read_text()
-    w = {}
-    if "spectrum" in run:
-        w["spectrum"] = json.dumps(run["spectrum"])
-    for key in ("significant_height_m", "peak_period_s"):
-        if key in run:
-            w[key] = repr(run[key])
-    (folder / "waves.toml").write_text(set_keys(waves, w, "waves.toml"))
-    args += ["--wave-params", str(folder / "waves.toml")]
-    imu_text = default_path("imu").read_text()
-    i = {}
-    if "gyro_noise_scale" in run:
-        i["gyro_noise_density_rad_s_rthz"] = _scaled_list(imu_text, "gyro_noise_density_rad_s_rthz", run["gyro_noise_scale"])
-    if "accel_noise_scale" in run:
-        i["accel_noise_density_m_s2_rthz"] = _scaled_list(imu_text, "accel_noise_density_m_s2_rthz", run["accel_noise_scale"])
-    (folder / "imu.toml").write_text(set_keys(imu_text, i, "imu.toml"))
-    args += ["--imu-params", str(folder / "imu.toml")]
-    m = {key: repr(run[key]) for key in ("coulomb_friction_n_m", "cogging_amplitude_n_m", "cogging_phase_rad") if key in run}
-    if m:
-        (folder / "motor.toml").write_text(set_keys(default_path("motor").read_text(), m, "motor.toml"))
-        args += ["--motor-params", str(folder / "motor.toml")]
+def run_params(run: dict[str, Any], base):
+    """The shipped parameters (a twin.Params) with the run's drawn values, each set in the dataclass its file loads into."""
+    irregular = dataclasses.replace(base.irregular_wave, **{k: run[k] for k in ("spectrum", "significant_height_m", "peak_period_s")
+                                                             if k in run})
+    scales = {"gyro_noise_density_rad_s_rthz": run.get("gyro_noise_scale"), "accel_noise_density_m_s2_rthz": run.get("accel_noise_scale")}
+    imu_params = dataclasses.replace(base.imu, **{k: tuple(v * f for v in getattr(base.imu, k)) for k, f in scales.items() if f is not None})
+    motor = dataclasses.replace(base.motor, **{k: run[k] for k in ("coulomb_friction_n_m", "cogging_amplitude_n_m", "cogging_phase_rad")
+                                               if k in run})
+    encoder = base.encoder
     if "encoder_noise_rms_rad" in run:
-        text = set_keys(default_path("encoder").read_text(), {"noise_rms_rad": repr(run["encoder_noise_rms_rad"])}, "encoder.toml")
-        (folder / "encoder.toml").write_text(text)
-        args += ["--encoder-params", str(folder / "encoder.toml")]
-    return args
+        encoder = dataclasses.replace(encoder, noise_rms_rad=run["encoder_noise_rms_rad"])
+    return dataclasses.replace(base, irregular_wave=irregular, imu=imu_params, motor=motor, encoder=encoder)
 
 
 def run_folder(root: Path, index: int) -> Path:
@@ -340,18 +315,15 @@ def build_run(root: str, run: dict[str, Any], csv: bool = False, export: str | N
     """Make one run folder and its Parquet files (in a worker process), and its MCAP file with export="mcap".
     Returns the run with its wall time."""
     from twin import run as twin_run
+    from twin.rigparams import load_params
 
     root_p = Path(root)
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=".params.", dir=root_p) as tmp:
-        argv = ["--profile", run["wave"], "--axis", run["axis"], "--duration", repr(run["duration_s"]),
-                "--seed", str(run["seed"]), "--out", str(run_folder(root_p, run["index"])), "--quiet"]  # fmt: skip
-        argv += parameter_files(run, Path(tmp))
-        try:
-            with contextlib.redirect_stdout(io.StringIO()):
-                result = twin_run.run(argv, csv=csv)
-        finally:
-            release_claims()  # a failed run holds its folder no longer than it runs
+    opts = twin_run.RunOptions(run["wave"], run["axis"], run["seed"], run["duration_s"])
+    try:
+        result = twin_run.execute(opts, run_params(run, load_params(axes=(run["axis"],))), run_folder(root_p, run["index"]), csv=csv)
+    finally:
+        release_claims()  # a failed run holds its folder no longer than it runs
     s, pose = result.imu_samples, result.pose
     if s is None:  # a streamed (long) run keeps no rows in memory; it wrote its CSV files
         pieces_from_folder(root_p, run)
@@ -499,8 +471,6 @@ def _remove_if_empty(root: Path, keep_root: bool) -> None:
     if built_runs(root):
         return
     (root / "dataset.json").unlink(missing_ok=True)
-    for leftover in root.glob(".params.*"):  # the parameter files of the runs stopped (build_run)
-        shutil.rmtree(leftover, ignore_errors=True)
     for leftover in (root / "runs").glob(".run_*"):  # twin.cli's .NAME.lock and .NAME.PID.xxx.partial of the runs stopped
         if leftover.is_dir() and leftover.name.endswith(".partial"):
             shutil.rmtree(leftover, ignore_errors=True)
@@ -577,7 +547,7 @@ def _build(args, cfg: dict[str, Any], root: Path) -> int:
             stale.unlink()
     for stale in (root / MCAP_DIR).glob(".*.tmp"):  # and MCAP files
         stale.unlink()
-    for stale in root.glob(".params.*"):  # and the parameter files of the runs it was making
+    for stale in root.glob(".params.*"):  # and the parameter files that builds before twin.Params wrote
         shutil.rmtree(stale, ignore_errors=True)
     for r in todo:  # and the Parquet files of a run it had not finished (made again below, in the run's split)
         for table in TABLES:

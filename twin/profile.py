@@ -236,6 +236,14 @@ def model_source(axis: str, wave: str, duration_s: float, seed: int = 0, ship_pa
     if spectrum is not None:
         irregular = dataclasses.replace(irregular, spectrum=spectrum)
         waves.check_irregular(irregular, "--spectrum")
+    return model_source_of(axis, wave, duration_s, seed, params, regular, irregular)
+
+
+def model_source_of(axis: str, wave: str, duration_s: float, seed: int, params: ship.ShipParams, regular: waves.RegularWave,
+                    irregular: waves.IrregularWave) -> ModelSource:
+    """model_source from parameters already loaded (twin.Params): the same table, row for row."""
+    if wave not in PROFILE_KINDS:
+        raise InputError(f"unknown wave '{wave}': use regular or irregular")
     meta: dict[str, Any] = {"source": "ship-model", "axis": axis, "wave": wave, "ship": dataclasses.asdict(params)}
     if wave == "regular":
         excitation = waves.regular_excitation(regular)

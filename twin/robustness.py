@@ -21,7 +21,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from twin import metrics, plant, simulate
+from twin import loop, metrics, plant
 from twin.controller import ControllerParams, SequenceController, load_controller
 from twin.encoder import Encoder, EncoderParams, load_encoder
 
@@ -80,7 +80,7 @@ def disturbed(motor: plant.MotorParams, encoder: EncoderParams, d: Disturbance) 
 
 def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
                 encoder: EncoderParams | None = None, controller: ControllerParams | None = None,
-                encoder_seed: int | None = None) -> tuple[simulate.Trace, np.ndarray]:
+                encoder_seed: int | None = None) -> tuple[loop.Trace, np.ndarray]:
     """One closed-loop run of case under d: the loop's trace and the reference at every control cycle.
 
     encoder_seed: the run seed whose encoder stream to use (default case.seed, as twin.run does).
@@ -93,8 +93,8 @@ def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = No
     model = plant.build_model(case.axis, motor, mount or plant.load_mount())
     # The encoder's stream of twin.run for this seed (twin/run.py spawns the same two).
     stream, _ = np.random.SeedSequence(case.seed if encoder_seed is None else encoder_seed).spawn(2)
-    trace = simulate.run_loop(model, SequenceController(controller, prof.angle_rad), Encoder(enc_params, np.random.default_rng(stream)),
-                              motor, trace_every=100, initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
+    trace = loop.run_loop(model, SequenceController(controller, prof.angle_rad), Encoder(enc_params, np.random.default_rng(stream)),
+                          motor, trace_every=100, initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
     return trace, np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
 
 

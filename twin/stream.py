@@ -2,7 +2,7 @@
 
 A one-piece run (twin.run) keeps every 10 kHz sensor row until the end: about
 0.7 GB per 5 simulated minutes. Streamed, the loop runs one second at a time
-(simulate.iter_loop) and each second's trace rows, IMU samples and ground
+(loop.iter_loop) and each second's trace rows, IMU samples and ground
 truth are formatted and appended to the files at once. The profile's table is
 computed a window at a time too (profile.TableSource): the controller holds
 the next WINDOW_STEPS entries, the reference the rows around the chunk, and
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import csvio, euroc, groundtruth, imu, simulate
+from twin import csvio, euroc, groundtruth, imu, loop
 from twin.profile import TABLE_STEP_S
 
 CHUNK_CYCLES = 10000  # one second at 10 kHz; must stay run.IMU_CHUNK_CYCLES (the IMU model's pieces)
@@ -96,8 +96,8 @@ def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int
     """
     from twin.runs import TRACE_COLUMNS
 
-    open_loop = isinstance(driver, simulate.CommandPlayback)
-    slices = simulate.sensor_slices(model)
+    open_loop = isinstance(driver, loop.CommandPlayback)
+    slices = loop.sensor_slices(model)
     dt = model.opt.timestep
     trace_file = _Appender(folder / "trace.csv", ",".join(TRACE_COLUMNS))
     files = [trace_file]
@@ -117,8 +117,8 @@ def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int
     k = 0
     try:
         window = None if open_loop else (lambda cs, entries: (cs, source.rows(cs, entries).angle_rad))
-        for chunk in simulate.iter_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=initial_angle_rad,
-                                        chunk_cycles=CHUNK_CYCLES, fast=fast, window=window):
+        for chunk in loop.iter_loop(model, driver, encoder, motor, trace_every, initial_angle_rad=initial_angle_rad,
+                                    chunk_cycles=CHUNK_CYCLES, fast=fast, window=window):
             rec, sens = chunk.trace, chunk.sensors
             t_rows = np.arange(chunk.first_cycle, chunk.first_cycle + len(sens)) * dt  # as Trace.full_time_s
             angle = sens[:, slices["rotor_angle"]][:, 0]

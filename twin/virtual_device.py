@@ -69,7 +69,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from twin import imu, plant, simulate
+from twin import imu, loop, plant
 from twin import protocol as P
 from twin.controller import SequenceController, load_controller
 from twin.device import Action, DeviceCore
@@ -103,7 +103,7 @@ RECORD_COLUMNS = ("index", "seq", "msg_id", "tick", "cycle", "step_index", "enco
 class TwinLoop:
     """The twin's closed loop, advanced chunk by chunk: plant, encoder, controller and IMU.
 
-    One control cycle is one mj_step, as in twin.simulate.run_loop (same order
+    One control cycle is one mj_step, as in twin.loop.run_loop (same order
     of operations: encoder read, controller step, volts held over the step,
     sensordata after the step is the reading at the cycle's time).
 
@@ -132,7 +132,7 @@ class TwinLoop:
         self.model = plant.build_model(axis, motor, mount)
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
-        slices = simulate.sensor_slices(self.model)
+        slices = loop.sensor_slices(self.model)
         self._gyro, self._accel = slices["gyro"], slices["accel"]
         encoder_seed, self._imu_seeds = np.random.SeedSequence(seed).spawn(2)
         self.encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
