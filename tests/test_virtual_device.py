@@ -11,6 +11,7 @@ wall-clock pacing is not the point (--speed), every wait is generous, and
 """
 
 import csv
+import gc
 import json
 import os
 import select
@@ -226,13 +227,19 @@ def test_time_offset(device_factory, tmp_path):
 
 
 def test_clock_drift(device_factory, tmp_path):
-    # A capture in which the host starved the device (a loaded machine: the bound below grows past
-    # 10000 ppm) cannot tell the clock; it is tried again, at most three times in all.
+    # The device in a process of its own, as a user runs it, and no garbage collection in this one while it
+    # captures: a collection late in a long test session stalls the capture's reads by tens of ms, which
+    # the lateness bound below counts. A capture in which the host still starved the device (a loaded
+    # machine: the bound grows past 10000 ppm) cannot tell the clock; it is tried again, three times in all.
     for attempt in range(3):
-        dev = device_factory("--clock-drift-ppm", "20000", speed=2.0, name=f"dev{attempt}")
+        dev = device_factory("--clock-drift-ppm", "20000", speed=2.0, name=f"dev{attempt}", process=True)
         upload_profile(dev.path)
         out = tmp_path / f"hw{attempt}"
-        assert run_capture(dev.path, out, "--duration", "5") == 0
+        gc.disable()
+        try:
+            assert run_capture(dev.path, out, "--duration", "5") == 0
+        finally:
+            gc.enable()
         m = meta(out)
         assert check_against_record(out, dev) == {"none": 5000}
         drift = m["capture"]["clock"]["drift_ppm"]
