@@ -123,23 +123,31 @@ def test_torque_balance_reads_friction_and_cogging(hw):
         calibrate.torque_balance(static.trace["time_s"], static.trace["encoder_rad"], static.trace["command"], motor, j)
 
 
+def _tiny_rig(root: Path, k: float):
+    """A sweep and a regular run of the twin with K = k and 1.5 mN m of friction, made SYNTHETIC hardware, and their fit."""
+    folder = root / f"k{k!r}"
+    motor = _edited(default_path("motor"), root / f"motor_{k!r}.toml", "torque_constant_n_m_a", repr(k))
+    motor = _edited(motor, motor, "coulomb_friction_n_m", repr(1.5e-3))
+    for name, argv in (("sweep", ["--profile", "sweep", "--duration", "10"]),
+                       ("regular", ["--profile", "regular", "--duration", "20"])):
+        assert twin_run.main(argv + ["--no-imu", "--quiet", "--motor-params", str(motor), "--out", str(folder / f"twin_{name}")]) == 0
+        synthetic.hardware_like(folder / f"twin_{name}", folder / name, perturbations={"torque_constant_n_m_a": k,
+                                                                                       "coulomb_friction_n_m": 1.5e-3})
+    return calibrate.fit_rig(str(folder / "sweep"), str(folder / "regular"), plant.load_motor(), plant.load_mount())
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """Issue 15's rig: friction 1.5 mN m and the motor constant x 1.05, as 0.48616 and as 0.4861630578
-    (6e-7 apart): a sweep and a regular run of each (SYNTHETIC hardware)."""
+    (6e-7 apart): a sweep and a regular run of each (SYNTHETIC hardware). The two fits are independent
+    and seeded, so they run side by side, one per core (each about 90 s)."""
+    from concurrent.futures import ProcessPoolExecutor
+
     root = tmp_path_factory.mktemp("tiny")
-    rigs = {}
-    for k in (0.48616, 0.4861630578):
-        folder = root / f"k{k!r}"
-        motor = _edited(default_path("motor"), root / f"motor_{k!r}.toml", "torque_constant_n_m_a", repr(k))
-        motor = _edited(motor, motor, "coulomb_friction_n_m", repr(1.5e-3))
-        for name, argv in (("sweep", ["--profile", "sweep", "--duration", "10"]),
-                           ("regular", ["--profile", "regular", "--duration", "20"])):
-            assert twin_run.main(argv + ["--no-imu", "--quiet", "--motor-params", str(motor), "--out", str(folder / f"twin_{name}")]) == 0
-            synthetic.hardware_like(folder / f"twin_{name}", folder / name, perturbations={"torque_constant_n_m_a": k,
-                                                                                           "coulomb_friction_n_m": 1.5e-3})
-        rigs[k] = calibrate.fit_rig(str(folder / "sweep"), str(folder / "regular"), plant.load_motor(), plant.load_mount())
-    return rigs
+    ks = (0.48616, 0.4861630578)
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        fits = list(pool.map(_tiny_rig, [root] * len(ks), ks))
+    return dict(zip(ks, fits))
 
 
 def test_rig_fit_recovers_each_parameter_within_its_uncertainty(tiny):
