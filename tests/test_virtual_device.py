@@ -280,7 +280,9 @@ def test_killed_capture_loses_nothing_received(device_factory, tmp_path):
     proc = subprocess.Popen([sys.executable, str(REPO / "tools" / "capture.py"), "--port", dev.path, "--out",
                              str(tmp_path / "hw"), "--start", "--quiet"], cwd=tmp_path)
     deadline = time.monotonic() + START_TIMEOUT_S
-    while (not raw.exists() or raw.stat().st_size < 30_000) and time.monotonic() < deadline:
+    # 45 kB: at least 500 telemetry frames even when each arrives in a record of its own (about 34 bytes
+    # a frame on the wire, and 25 bytes of TWINCAP2 record framing around each chunk read).
+    while (not raw.exists() or raw.stat().st_size < 45_000) and time.monotonic() < deadline:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
