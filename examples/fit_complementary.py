@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 import twin
-from twin import filters
+from twin.data import filters
 
 TAUS_S = np.geomspace(0.002, 20.0, 41)  # the search grid [s]: from trusting the accelerometer to trusting the gyro
 N_RUNS, N_FIT = 20, 14

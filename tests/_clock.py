@@ -1,6 +1,6 @@
 """How closely a capture can measure the device's clock, from the lateness the test observes.
 
-twin.capture.estimate_drift_ppm fits a line through the earliest arrival in
+twin.hardware.capture.estimate_drift_ppm fits a line through the earliest arrival in
 each of DRIFT_WINDOWS windows. The virtual device records when its own clock
 released each telemetry frame (the `due_s` column of --record), so the test
 knows every frame's lateness L = arrival - due (up to one constant offset
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import capture
+from twin.hardware import capture
 
 
 def drift_bound_ppm(run: Path, record: Path, true_drift_ppm: float) -> float:

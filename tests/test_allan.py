@@ -1,6 +1,6 @@
-"""Allan deviation (twin/allan.py) and the tools/allan.py command.
+"""Allan deviation (twin/sensor/allan.py) and the python -m twin.allan command.
 
-The long static test runs the real model (twin/imu.py, quantisation and all)
+The long static test runs the real model (twin/sensor/imu.py, quantisation and all)
 for two simulated hours on zero rate and 1 g; to stay fast it feeds the model
 at a reduced input rate equal to a 250 Hz ODR. White noise and random walk are
 recovered from the curve alone and compared with the configured figures.
@@ -9,7 +9,6 @@ recovered from the curve alone and compared with the configured figures.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 import subprocess
 import sys
@@ -18,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import allan, imu
+from twin.sensor import allan, imu
 from twin.cli import run_main
 from twin.errors import InputError
 
 REPO = Path(__file__).resolve().parent.parent
-TOOL = REPO / "tools" / "allan.py"
+TOOL = ["-m", "twin.allan"]  # the command, as a user runs it
 G0 = imu.STANDARD_GRAVITY_M_S2
 
 # Different on every axis, so that a mixed-up axis shows.
@@ -34,10 +33,9 @@ ACCEL_K = (5.0e-4, 6.0e-4, 4.0e-4)  # m/s^3/sqrt(Hz)
 
 
 def load_tool():
-    spec = importlib.util.spec_from_file_location("allan_tool", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from twin import allan
+
+    return allan
 
 
 def noise_params(odr_hz: float) -> imu.ImuParams:
@@ -182,7 +180,7 @@ def test_command_writes_figures_plot_and_a_loadable_parameter_file(static_run, c
     assert fitted.gyro_turn_on_bias_sigma_rad_s == base.gyro_turn_on_bias_sigma_rad_s
     assert fitted.gyro_range_dps == base.gyro_range_dps and fitted.odr_hz == 1000.0
     text = (out / "imu_fitted.toml").read_text()
-    assert "fitted: python tools/allan.py" in text and "upper bound" in text  # 2 minutes: no +1/2 slope yet
+    assert "fitted: python -m twin.allan" in text and "upper bound" in text  # 2 minutes: no +1/2 slope yet
     table = np.loadtxt(out / "allan.csv", delimiter=",", skiprows=1)
     assert table.shape[1] == 8 and table[0, 0] == pytest.approx(1e-3)
     printed = capsys.readouterr().out
@@ -216,7 +214,7 @@ def test_command_refuses_bad_logs_in_one_line(static_run, tmp_path, capsys, dama
 
 
 def test_command_line_exit_status_for_a_missing_run(tmp_path):
-    done = subprocess.run([sys.executable, str(TOOL), str(tmp_path / "nowhere")], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, *TOOL, str(tmp_path / "nowhere")], capture_output=True, text=True)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "no such run folder" in done.stderr
     assert "Traceback" not in done.stderr

@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import csvio, fastloop
+from twin.rig import fastloop
+from twin.csvread import read_columns
+from twin.sea.profile import read_user_profile
 from twin.cli import run_main
 
 REPO = Path(__file__).resolve().parent.parent
@@ -81,7 +83,7 @@ def edited(name: str, folder: Path, key: str, value: str) -> Path:
     return path
 
 
-# ---- item 3: twin.profile's own outputs ---------------------------------------------------------
+# ---- item 3: twin.sea.profile's own outputs ---------------------------------------------------------
 
 @pytest.mark.parametrize("out", ["p.json", "folder"])
 def test_profile_out_that_is_its_metadata_or_a_folder_is_refused(in_tmp, capsys, out):
@@ -112,7 +114,7 @@ def test_profile_whose_plot_cannot_be_written_writes_nothing(in_tmp, capsys):
 # ---- item 6: a dataset whose build fails or is stopped ------------------------------------------
 
 def test_dataset_config_error_found_in_a_worker_leaves_nothing_and_the_fixed_config_builds(in_tmp, capsys):
-    from twin.dataset import main
+    from twin.data.dataset import main
 
     base = (PARAMS / "dataset.toml").read_text()
     bad = in_tmp / "bad.toml"
@@ -152,7 +154,7 @@ def test_dataset_ctrl_c_says_what_was_kept_and_the_same_command_goes_on(tmp_path
 # ---- item 7: one feasibility check for every profile --------------------------------------------
 
 def test_a_csv_profile_beyond_the_encoders_pi_is_refused_by_run_and_upload(in_tmp, capsys):
-    from twin.upload import main as upload
+    from twin.hardware.upload import main as upload
 
     (in_tmp / "far.csv").write_text("time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n")
     refused(capsys, twin_run, ["--profile", "far.csv", "--out", "r"], "beyond the +-pi")
@@ -168,8 +170,9 @@ def test_a_model_profile_made_infeasible_by_wave_params_is_refused_before_it_run
 
 @pytest.mark.parametrize("profile", ["regular", "irregular", "static", "sweep"])
 def test_every_named_profile_passes_the_check(profile):
-    from twin import plant, profile as profile_mod
-    from twin.run import build_source
+    from twin.sea import profile as profile_mod
+    from twin.rig import plant
+    from twin.sea.profile import build_source
 
     motor = plant.load_motor()
     for axis in ("pitch", "roll"):
@@ -206,8 +209,8 @@ def test_a_csv_with_a_byte_order_mark_reads_as_without(tmp_path):
     text = "time_s,angle_rad\r\n0,0\r\n1,0.1\r\n2,0\r\n"
     (tmp_path / "plain.csv").write_text(text, newline="")
     (tmp_path / "excel.csv").write_text("\ufeff" + text, newline="")
-    plain = csvio.read_user_profile(tmp_path / "plain.csv")
-    excel = csvio.read_user_profile(tmp_path / "excel.csv")
+    plain = read_user_profile(tmp_path / "plain.csv")
+    excel = read_user_profile(tmp_path / "excel.csv")
     np.testing.assert_array_equal(excel.angle_rad, plain.angle_rad)
 
 
@@ -219,10 +222,10 @@ def test_blank_lines_do_not_shift_the_reported_line(in_tmp, capsys):
 # ---- item 11: what used to be tracebacks ---------------------------------------------------------
 
 def _seed_commands():
-    from twin.capture import main as capture
-    from twin.import_log import main as import_log
-    from twin.upload import main as upload
-    from twin.virtual_device import main as virtual_device
+    from twin.hardware.capture import main as capture
+    from twin.hardware.import_log import main as import_log
+    from twin.hardware.upload import main as upload
+    from twin.hardware.virtual_device import main as virtual_device
 
     return {
         "run": (twin_run, ["--out", "r"]),
@@ -283,7 +286,7 @@ def test_an_out_of_dot_or_dot_dot(in_tmp, capsys, out):
 
 @pytest.mark.parametrize("config, message", [("split = 3\n", "key 'split'"), ("seed = -1\n", "key 'seed'")])
 def test_a_dataset_config_of_wrong_types(in_tmp, capsys, config, message):
-    from twin.dataset import main
+    from twin.data.dataset import main
 
     (in_tmp / "c.toml").write_text(config + "\n".join(
         line for line in (PARAMS / "dataset.toml").read_text().splitlines() if not line.startswith(("seed", "[split]", "train", "validation", "test"))))
@@ -292,7 +295,7 @@ def test_a_dataset_config_of_wrong_types(in_tmp, capsys, config, message):
 
 
 def test_a_dataset_out_that_is_a_file(in_tmp, capsys):
-    from twin.dataset import main
+    from twin.data.dataset import main
 
     (in_tmp / "notes.txt").write_text("mine\n")
     refused(capsys, main, ["--runs", "1", "--out", "notes.txt"], "not a folder")
@@ -300,7 +303,7 @@ def test_a_dataset_out_that_is_a_file(in_tmp, capsys):
 
 
 def test_an_import_mapping_whose_map_is_not_a_table(in_tmp, capsys):
-    from twin.import_log import main as import_log
+    from twin.hardware.import_log import main as import_log
 
     (in_tmp / "log.csv").write_text("time_s,theta\n0,0\n0.01,0.001\n")
     (in_tmp / "m.toml").write_text("map = 3\n")
@@ -309,7 +312,7 @@ def test_an_import_mapping_whose_map_is_not_a_table(in_tmp, capsys):
 
 
 def test_garbage_to_filters_evaluate(in_tmp, capsys):
-    from twin.filters.__main__ import main as filters
+    from twin.data.evaluate import main as filters
 
     garbage = np.random.default_rng(18).integers(0, 256, 3000, dtype=np.uint8).tobytes()
     (in_tmp / "ds").mkdir()
@@ -325,7 +328,7 @@ def test_garbage_to_filters_evaluate(in_tmp, capsys):
 @pytest.mark.parametrize("content", [b"\x9a\xff" * 500, b"#timestamp [ns],a\n\x9a\xff\x00" * 50])
 def test_garbage_to_allan(tmp_path, content):
     (tmp_path / "imu.csv").write_bytes(content)
-    r = subprocess.run([sys.executable, str(REPO / "tools" / "allan.py"), "imu.csv", "--out", "a"], cwd=tmp_path,
+    r = subprocess.run([sys.executable, "-m", "twin.allan", "imu.csv", "--out", "a"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["imu.csv"]
@@ -354,7 +357,7 @@ def test_a_long_profile_csv_is_read_into_numbers_not_strings(tmp_path):
         f.write("time_s,angle_rad\n")
         f.writelines(f"{x:.3f},{0.1 * np.sin(x):.6f}\n" for x in t)
     tracemalloc.start()
-    cols = csvio.read_columns(tmp_path / "long.csv", ("time_s", "angle_rad"))
+    cols = read_columns(tmp_path / "long.csv", ("time_s", "angle_rad"))
     peak_b = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     np.testing.assert_allclose(cols["time_s"], t, atol=5e-4)

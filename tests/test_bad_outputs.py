@@ -98,7 +98,7 @@ def test_compare_refuses_a_users_folder_and_replaces_its_own_report(tmp_path, us
 
 def test_calibrate_refuses_a_users_folder_before_fitting(users_things):
     before = snapshot(users_things)
-    r = run([str(REPO / "tools" / "calibrate.py"), "--out", "runs", "--chirp", "no/such/run"], users_things)
+    r = run(["-m", "twin.calibrate", "--out", "runs", "--chirp", "no/such/run"], users_things)
     refused(r)
     assert snapshot(users_things) == before
 

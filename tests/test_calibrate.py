@@ -1,21 +1,23 @@
-"""tools/calibrate.py and twin/calibrate.py on SYNTHETIC "hardware".
+"""python -m twin.calibrate and twin/validation/calibrate.py on SYNTHETIC "hardware".
 
 The hardware runs are twin runs made with perturbed parameter files (a motor
 constant 10 % high, 2 mN m of Coulomb friction, a gyro twice as noisy) and
-turned into hardware-shaped folders by twin.synthetic. Each is labelled
+turned into hardware-shaped folders by twin.validation.synthetic. Each is labelled
 synthetic in its meta.json; none is a real log.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-from twin import calibrate, identify, imu, plant, rundata, synthetic
+from twin.rig import plant
+from twin.sensor import imu
+from twin.runfolder import rundata
+from twin.validation import calibrate, identify, synthetic
 from twin import run as twin_run
 from twin.cli import run_main
 from twin.params import default_path
@@ -30,10 +32,9 @@ COGGING_N_M, COGGING_PHASE_RAD = 0.003, 0.7  # cogging, in a run of its own
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("calibrate_tool", REPO / "tools" / "calibrate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from twin import calibrate
+
+    return calibrate
 
 
 
@@ -198,7 +199,7 @@ def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsy
     assert abs(static["noise_density_ratio"]["fitted"] - 1) < abs(static["noise_density_ratio"]["base"] - 1)
     md = (out / "calibration.md").read_text()
     assert "SYNTHETIC" in md and "closer by" in md
-    assert "fitted: python tools/calibrate.py" in (out / "motor.toml").read_text()
+    assert "fitted: python -m twin.calibrate" in (out / "motor.toml").read_text()
 
 
 def test_bad_input_is_one_line(hw, capsys, tmp_path):

@@ -1,7 +1,7 @@
 """The raw capture file's framing (issue 18 item 5): a damaged file resynchronises.
 
 TWINCAP2 records start with a sync marker and carry CRC-32s of their header
-fields and of fields and bytes (twin/capture.py's docstring). One flipped
+fields and of fields and bytes (twin/hardware/capture.py's docstring). One flipped
 bit in a record's length field used to lose everything after it (a real
 capture: 43 of 4515 frames kept, exit 0, no warning); now only the frames
 whose bytes were in that record are lost, and the damage is reported.
@@ -20,8 +20,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import capture, upload, virtual_device
-from twin import protocol as P
+from twin.hardware import capture, upload, virtual_device
+from twin.hardware import protocol as P
 from twin.cli import run_main
 from twin.errors import InputError
 

@@ -1,7 +1,7 @@
 """python -m twin.compare: alignment, metrics, report, bad input.
 
 The "hardware" runs here are SYNTHETIC: twin runs turned into hardware-shaped
-folders by twin.synthetic (a 7 ms late time base, a 50 ppm fast clock), never
+folders by twin.validation.synthetic (a 7 ms late time base, a 50 ppm fast clock), never
 presented as real logs.
 """
 
@@ -13,7 +13,9 @@ import shutil
 import numpy as np
 import pytest
 
-from twin import alignment, compare, comparison, rundata, synthetic
+from twin import compare
+from twin.runfolder import rundata
+from twin.validation import alignment, comparison, synthetic
 from twin import run as twin_run
 from twin.cli import run_main
 
@@ -145,7 +147,8 @@ K_FACTOR, FRICTION_N_M, GYRO_NOISE_FACTOR = 1.10, 0.002, 2.0  # issue 8's pertur
 @pytest.fixture(scope="module")
 def perturbed(runs):
     """A SYNTHETIC rig with every perturbation, logged on a foreign clock (7 ms late, 50 ppm fast)."""
-    from twin import imu, plant
+    from twin.rig import plant
+    from twin.sensor import imu
     from twin.params import default_path
 
     root = runs["root"]
@@ -166,7 +169,7 @@ def perturbed(runs):
 
 
 def test_time_bases_of_twin_and_synthetic_runs(runs):
-    from twin import runs as run_folder
+    from twin.runfolder import runs as run_folder
 
     assert run_folder.time_base(json.loads((runs["twin"] / "meta.json").read_text())) == "cycles"
     hw_meta = json.loads((runs["hw"] / "meta.json").read_text())

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from twin.controller import ControllerParams, SequenceController, load_controller
+from twin.rig.controller import ControllerParams, SequenceController, load_controller
 
 DT = 1e-4
 

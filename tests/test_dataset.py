@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import dataset, filters
+from twin.data import dataset, filters
 from twin.cli import run_main
-from twin.filters.__main__ import evaluate_run, load_run
+from twin.data.evaluate import evaluate_run, load_run
 from twin.params import default_path
 
 

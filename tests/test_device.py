@@ -1,11 +1,12 @@
-"""The device's command state machine (twin.device.DeviceCore), frame in, reply out."""
+"""The device's command state machine (twin.hardware.device.DeviceCore), frame in, reply out."""
 
 import pytest
 
-from twin import imu, plant
-from twin import protocol as P
-from twin.controller import load_controller
-from twin.device import DeviceCore
+from twin.rig import plant
+from twin.sensor import imu
+from twin.hardware import protocol as P
+from twin.rig.controller import load_controller
+from twin.hardware.device import DeviceCore
 
 
 @pytest.fixture

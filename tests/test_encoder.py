@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.encoder import Encoder, EncoderParams, load_encoder
+from twin.rig.encoder import Encoder, EncoderParams, load_encoder
 from twin.errors import InputError
 
 COUNTS = 16384  # AS5048A datasheet: 14 bits

@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 import scipy.io
 
-from twin import dataset, export, hwrun, imu, run
+from twin import run
+from twin.sensor import imu
+from twin.runfolder import hwrun
+from twin.data import dataset, export
 from twin.cli import run_main
-from twin.export_mcap import MSGDEFS
+from twin.data.export_mcap import MSGDEFS
 from twin.params import default_path
 
 ROS2_STORES = ("ROS2_HUMBLE", "ROS2_JAZZY")

@@ -1,4 +1,4 @@
-"""The compiled loop (twin/_fastloop.c) against the pure-Python reference loop on the same inputs."""
+"""The compiled loop (twin/rig/_fastloop.c) against the pure-Python reference loop on the same inputs."""
 
 import json
 from pathlib import Path
@@ -6,12 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import fastloop, loop, plant, profile, run
-from twin.chirp import chirp_command
-from twin.controller import SequenceController, load_controller
-from twin.encoder import Encoder, EncoderParams, load_encoder
+from twin import run
+from twin.sea import profile
+from twin.rig import fastloop, loop, plant
+from twin.sea.chirp import chirp_command
+from twin.rig.controller import SequenceController, load_controller
+from twin.rig.encoder import Encoder, EncoderParams, load_encoder
 
-pytestmark = pytest.mark.skipif(not fastloop.available(), reason="no C compiler to build twin/_fastloop.c")
+pytestmark = pytest.mark.skipif(not fastloop.available(), reason="no C compiler to build twin/rig/_fastloop.c")
 
 MOTOR = plant.load_motor()
 PARAMS = load_controller(command_limit=plant.command_limit(MOTOR))

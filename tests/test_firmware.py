@@ -2,7 +2,7 @@
 
 The replay comparison (tools/firmware_replay.py) feeds the same AS5048A counts
 per cycle to the C core (host build, firmware/build/host/replay) and to
-twin.controller.SequenceController, on closed-loop twin recordings (regular
+twin.rig.controller.SequenceController, on closed-loop twin recordings (regular
 and irregular, pitch and roll, one with the datasheet's worst encoder noise)
 and on hand-made edge cases, and requires the same step index and slip every
 cycle and commands and gains within 1e-5 relative (commands relative to the
@@ -10,7 +10,7 @@ size of their two PI terms, see tools/firmware_replay.py compare()). Where
 qemu-system-arm is installed, the same core compiled for the Cortex-M4F runs
 the same cases on an emulated STM32F405 and must match the host build bit
 for bit. Then the protocol vectors through the C side, the C device's replies
-against twin.device.DeviceCore's, and the STM32 link.
+against twin.hardware.device.DeviceCore's, and the STM32 link.
 
 Ties. Each side decides its thresholds (error <= er_th, |slope - rps| > v_th,
 |mc| > limit) on its own rounding of the compared value, float32 in C, float64
@@ -45,9 +45,9 @@ sys.path.insert(0, str(REPO / "tools"))
 
 import firmware_replay as fr  # noqa: E402
 
-from twin import plant  # noqa: E402
-from twin.controller import load_controller  # noqa: E402
-from twin.encoder import load_encoder  # noqa: E402
+from twin.rig import plant  # noqa: E402
+from twin.rig.controller import load_controller  # noqa: E402
+from twin.rig.encoder import load_encoder  # noqa: E402
 
 TIE_MARGIN = 1e-6
 STM32_FLASH_BYTES = 1024 * 1024  # STM32F405xG: 1 MB flash
@@ -314,11 +314,11 @@ def test_protocol_vectors_invalid_frames_and_stream(vectors):
 
 
 def test_device_replies_match_the_python_device_core(replay_exe):
-    """The firmware's command handling (core/device.c) against twin.device.DeviceCore:
+    """The firmware's command handling (core/device.c) against twin.hardware.device.DeviceCore:
     the same frames in, the same replies (byte for byte, seq aside) and actions out."""
-    from twin import imu as twin_imu
-    from twin import protocol as P
-    from twin.device import DeviceCore
+    from twin.sensor import imu as twin_imu
+    from twin.hardware import protocol as P
+    from twin.hardware.device import DeviceCore
 
     def raw(msg_id, payload, seq, version=1):  # a packet the encoder would refuse to build
         body = bytes([version, msg_id]) + struct.pack("<H", seq) + payload

@@ -17,7 +17,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import controller, csvio, dataset, encoder, imu, plant, rundata, ship, waves
+from twin.sea import profile, ship, waves
+from twin.rig import controller, encoder, plant
+from twin.sensor import imu
+from twin.runfolder import rundata
+from twin.data import dataset
+from twin import csvread
 from twin.errors import InputError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -61,18 +66,18 @@ def test_a_damaged_profile_csv(tmp_path, edits):
     path = tmp_path / "p.csv"
     path.write_bytes(blob)
     try:
-        cols = csvio.read_columns(path, ("time_s", "angle_rad"))
+        cols = csvread.read_columns(path, ("time_s", "angle_rad"))
     except InputError as e:
         assert "\n" not in str(e)
         return
     (tmp_path / "o.csv").write_bytes(PROFILE_CSV)
-    original = csvio.read_columns(tmp_path / "o.csv", ("time_s", "angle_rad"))
+    original = csvread.read_columns(tmp_path / "o.csv", ("time_s", "angle_rad"))
     if len(cols["time_s"]) == len(original["time_s"]) and blob.count(b"\n") == PROFILE_CSV.count(b"\n"):
         rows = [r for r in range(len(original["time_s"])) if r + 1 not in touched]  # data row r is line r + 1
         for name in cols:
             np.testing.assert_array_equal(cols[name][rows], original[name][rows])
     try:
-        csvio.from_samples(cols["time_s"], cols["angle_rad"], source="p.csv")  # what a run does next
+        profile.from_samples(cols["time_s"], cols["angle_rad"], source="p.csv")  # what a run does next
     except InputError:
         pass
 

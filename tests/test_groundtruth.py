@@ -4,7 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import groundtruth, plant
+from twin.rig import plant
+from twin.sensor import groundtruth
 
 
 @pytest.mark.parametrize("axis", ["pitch", "roll"])

@@ -21,12 +21,15 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from twin import chirp, identify, plant
-from twin.encoder import Encoder, load_encoder
+from twin.sea import chirp
+from twin.rig import plant
+from twin.validation import identify
+from twin.sea.profile import build_profile
+from twin.rig.encoder import Encoder, load_encoder
 from twin.errors import InputError
 
 REPO = Path(__file__).resolve().parent.parent
-TOOL = REPO / "tools" / "identify.py"
+TOOL = ["-m", "twin.identify"]  # the command, as a user runs it
 EQ16 = identify.SecondOrderModel(1.1975e6, 576.4353, 1.1053e5)
 COLUMNS = ["time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad",
            "rate_rad_s", "command"]
@@ -171,7 +174,7 @@ def test_chirp_command_is_the_papers_sweep():
 
 def run_tool(*args, cwd=None):
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, str(TOOL), *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, *TOOL, *map(str, args)], capture_output=True, text=True,
                           env=env, cwd=cwd, timeout=120)
 
 
@@ -217,13 +220,12 @@ def test_tool_bad_input_is_one_line(tmp_path):
 
 def test_closed_loop_sweep_profile_is_the_chirps_band_at_constant_velocity_amplitude():
     """twin.run --profile sweep: starts and ends at rest, 2 rad/s peak rate at every frequency, 1-10 Hz."""
-    from twin import run as twin_run
-    from twin.chirp import SWEEP_VELOCITY_RAD_S
+    from twin.sea.chirp import SWEEP_VELOCITY_RAD_S
 
-    prof = twin_run.build_profile("sweep", "pitch", None, 0)
+    prof = build_profile("sweep", "pitch", None, 0)
     assert prof.time_s[-1] == pytest.approx(20.0) and prof.angle_rad[0] == 0.0 and prof.angle_rad[-1] == pytest.approx(0.0, abs=1e-12)
     # Rate by finite differences of a fine resampling of the law (independent of the profile's spline).
-    from twin.chirp import sweep_angle_rad
+    from twin.sea.chirp import sweep_angle_rad
 
     t = np.arange(0.0, 20.0, 1e-4)
     rate = np.gradient(sweep_angle_rad(t), t)

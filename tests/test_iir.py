@@ -1,5 +1,5 @@
-"""The IMU's recursive filters (twin/iir.py, twin/_iir.c) against scipy.signal, and the
-closed-form Butterworth (twin/imu.py) against scipy's design and exact arithmetic.
+"""The IMU's recursive filters (twin/sensor/iir.py, twin/sensor/_iir.c) against scipy.signal, and the
+closed-form Butterworth (twin/sensor/imu.py) against scipy's design and exact arithmetic.
 
 scipy.signal is the independent implementation here: the compiled filters
 must give its bits, and the model with them the counts and floats that the
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from twin import imu, iir
+from twin.sensor import imu, iir
 
 RATE_HZ = 10000.0
 CUTOFFS_HZ = (5.0, 10.0, 20.833333333333332, 100.0, 250.0, 1000.0, 2500.0, 4900.0)
@@ -117,7 +117,7 @@ def test_bad_shapes_are_refused():
 
 
 def _reference_path(monkeypatch):
-    """The IMU model on scipy.signal's design, steady state and filters (the path before twin/_iir.c)."""
+    """The IMU model on scipy.signal's design, steady state and filters (the path before twin/sensor/_iir.c)."""
     monkeypatch.setattr(imu, "lowpass_sos", lambda fc, fs: signal.butter(imu.LOWPASS_ORDER, fc, fs=fs, output="sos"))
     monkeypatch.setattr(iir, "steady_state", signal.sosfilt_zi)
     monkeypatch.setattr(iir, "_lib", False)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import scipy.io
 
-from twin import imu, import_log
+from twin.sensor import imu
+from twin.hardware import import_log
 from twin.cli import run_main
-from twin.runs import TRACE_COLUMNS
+from twin.runfolder.runs import TRACE_COLUMNS
 
 
 @pytest.fixture

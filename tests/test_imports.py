@@ -3,7 +3,7 @@
 `python -m twin.run --profile regular` is run whole, in a process of its own,
 and asked afterwards which modules it had loaded. scipy.signal alone costs
 0.8-2.5 s of import (scipy 1.17's array-API layer) against a 1.1 s run, so
-the IMU's low-pass runs in twin/_iir.c; pyarrow stays, it formats the CSV files.
+the IMU's low-pass runs in twin/sensor/_iir.c; pyarrow stays, it formats the CSV files.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import sys
 import numpy as np
 import pytest
 
-from twin import csvio, iir
+from twin.sensor import iir
+from twin.runfolder import csvio
 
 HEAVY = ("scipy.signal", "scipy.stats", "scipy.interpolate", "scipy.optimize", "pandas", "rerun", "matplotlib")
 
@@ -38,7 +39,7 @@ def test_main_command_imports_nothing_heavy(tmp_path):
     assert (tmp_path / "run" / "mav0" / "imu0" / "data.csv").is_file()
     heavy = [h for h in HEAVY if any(m == h or m.startswith(h + ".") for m in loaded)]
     assert heavy == [], f"python -m twin.run --profile regular imported {heavy}"
-    assert "mujoco" in loaded and "twin.iir" in loaded  # the probe did run the command
+    assert "mujoco" in loaded and "twin.sensor.iir" in loaded  # the probe did run the command
 
 
 def test_csv_cells_read_back_as_the_same_numbers():

@@ -1,4 +1,4 @@
-"""The MAX21100 model (twin/imu.py) held to its documented behaviour.
+"""The MAX21100 model (twin/sensor/imu.py) held to its documented behaviour.
 
 References are analytic: the filter's response from its closed form, the
 sample grid from the clock formula, the aliased offset from the Fourier series
@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from twin import imu
+from twin.sensor import imu
 from twin.errors import InputError
 from twin.params import default_path
 

@@ -1,35 +1,30 @@
-"""Static-pose calibration of the IMU (twin/imu_calibration.py, tools/calibrate.py --static-poses).
+"""Static-pose calibration of the IMU (twin/sensor/imu_calibration.py, python -m twin.calibrate --static-poses).
 
 The "hardware" is SYNTHETIC: a twin run of assets/profiles/static_poses.csv
 with an IMU file whose biases, scale factors, misalignment and g-sensitivity
 are fixed at values chosen here (TRUE_*), made hardware-shaped by
-twin.synthetic.hardware_like and labelled synthetic in its meta.json. The
+twin.validation.synthetic.hardware_like and labelled synthetic in its meta.json. The
 truth is these chosen numbers, not anything the fit computes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from twin import (
-    compare,
-    csvio,
-    groundtruth,
-    imu,
-    imu_calibration,
-    plant,
-    profile,
-    rundata,
-    synthetic,
-)
+from twin import compare
+from twin.sea import profile
+from twin.rig import plant
+from twin.sensor import groundtruth, imu, imu_calibration
+from twin.runfolder import rundata
+from twin.validation import synthetic
 from twin import run as twin_run
 from twin.cli import run_main
+from twin import csvread
 from twin.errors import InputError
 from twin.params import default_path
 
@@ -46,17 +41,16 @@ TRUE = {
     "gyro_scale_factor_pct": [1.5, 2.0, -1.5],
     "gyro_misalignment_rad": [4.0e-3, 3.0e-3, 3.0e-3, -3.0e-3, 3.0e-3, -4.0e-3],
     # 3-4e-4: about 2 sigma of imu.toml's draw, so that 10 % (3e-5) lies well above the
-    # few 1e-6 that the holds' noise and bias instability leave (twin/imu_calibration.py).
+    # few 1e-6 that the holds' noise and bias instability leave (twin/sensor/imu_calibration.py).
     "gyro_g_sensitivity_rad_s_per_m_s2_rows": [3.0e-4, 2.0e-4, -4.0e-4, 3.5e-4, 2.0e-4, 3.0e-4, -3.0e-4, 2.0e-4, 4.0e-4],
 }
 REL_TOL = 0.10  # issue 8: each perturbed parameter within 10 %
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("calibrate_tool", REPO / "tools" / "calibrate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from twin import calibrate
+
+    return calibrate
 
 
 def _hardware(root: Path, axis: str) -> Path:
@@ -81,12 +75,12 @@ def _fit(run_dir: Path) -> imu_calibration.StaticPoseFit:
 
 
 def test_shipped_profile_is_the_generator_feasible_and_short():
-    cols = csvio.read_columns(POSES_CSV, ("time_s", "angle_rad"))
+    cols = csvread.read_columns(POSES_CSV, ("time_s", "angle_rad"))
     t, q = imu_calibration.static_pose_profile()
     np.testing.assert_allclose(cols["time_s"], t, atol=1e-12)
     np.testing.assert_allclose(cols["angle_rad"], q, atol=1e-12)
-    prof = csvio.read_user_profile(POSES_CSV)
-    profile.check_feasible(prof, profile.motor_accel_limit(), where=str(POSES_CSV))
+    prof = profile.read_user_profile(POSES_CSV)
+    profile.check_feasible(prof, plant.motor_accel_limit(), where=str(POSES_CSV))
     assert prof.duration_s <= 60.0  # keeps the tests quick
     # 12 poses over the full turn, 30 deg apart, each held at least 2.5 s (125 rows of 20 ms).
     angles, rows = np.unique(np.round(np.degrees(q), 6), return_counts=True)
@@ -122,7 +116,7 @@ def test_every_identifiable_parameter_recovered_within_10_pct(hw, axis, hinge):
             else:
                 assert v == 0.0, report[-1]  # left at base: the shipped file has no fixed value, 0 is the draw's mean
     print("\n".join(report))
-    # What the one-axis rig can see (twin/imu_calibration.py's docstring).
+    # What the one-axis rig can see (twin/sensor/imu_calibration.py's docstring).
     e = fit.estimates
     others = [j for j in range(3) if j != hinge]
     assert e["accel_turn_on_bias_m_s2"].identified.all() and e["gyro_turn_on_bias_rad_s"].identified.all()
@@ -144,7 +138,7 @@ def test_fitted_file_brings_the_twin_closer_to_the_hardware(hw, capsys):
     fitted = imu.load_imu(out / "imu.toml")  # the file twin.run takes back
     assert fitted.accel_turn_on_bias_m_s2[0] == pytest.approx(TRUE["accel_turn_on_bias_m_s2"][0], rel=REL_TOL)
     text = (out / "imu.toml").read_text()
-    assert "fitted by tools/calibrate.py --static-poses" in text and "left at base" in text
+    assert "fitted by python -m twin.calibrate --static-poses" in text and "left at base" in text
     summary = json.loads((out / "calibration.json").read_text())
     assert summary["synthetic"] and summary["imu_static_poses"]["holds"] == 14
     est = summary["imu_static_poses"]["estimates"]["accel_scale_factor_pct"]

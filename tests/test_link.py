@@ -14,10 +14,12 @@ import pytest
 import serial
 import serial.threaded
 
-from twin import imu, link, plant
-from twin import protocol as P
-from twin.controller import load_controller
-from twin.device import DeviceCore
+from twin.rig import plant
+from twin.sensor import imu
+from twin.hardware import link
+from twin.hardware import protocol as P
+from twin.rig.controller import load_controller
+from twin.hardware.device import DeviceCore
 from twin.errors import InputError
 
 

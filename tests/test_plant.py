@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import plant
+from twin.rig import plant
 from twin.errors import InputError
 from twin.params import ASSETS_DIR, default_path
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin import profile, ship, waves
+from twin.sea import profile, ship, waves
 from twin.errors import InputError
 
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import protocol as P
+from twin.hardware import protocol as P
 
 VECTORS = Path(__file__).parent / "vectors" / "protocol_vectors.json"
 FUZZ = settings(max_examples=10_000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])

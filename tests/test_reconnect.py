@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import capture
-from twin import protocol as P
+from twin.hardware import capture
+from twin.hardware import protocol as P
 from twin.cli import run_main
 
 from test_virtual_device import ThreadDevice, captured, check_against_record, meta, run_capture, upload_profile

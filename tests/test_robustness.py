@@ -1,4 +1,4 @@
-"""The robustness study (twin/robustness.py): its grid, its verdicts against the paper's bound, its command."""
+"""The robustness study (twin/validation/robustness.py): its grid, its verdicts against the paper's bound, its command."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import csv
 
 import numpy as np
 
-from twin import robustness
+from twin.validation import robustness
 from twin.cli import run_main
-from twin.robustness_cli import main as study_main
+from twin.robustness import main as study_main
 
 
 def test_grid_takes_every_combination_and_a_zero_cogging_once():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from twin import run
-from twin.runs import TRACE_COLUMNS
+from twin.runfolder.runs import TRACE_COLUMNS
 
 
 def load_trace(folder):

@@ -8,7 +8,8 @@ import pytest
 
 from _params import ideal_rig_args, noiseless_encoder
 
-from twin import allan, imu, run
+from twin import run
+from twin.sensor import allan, imu
 from twin.params import default_path
 
 GRAVITY_M_S2 = 9.81  # MuJoCo's default gravity, the model's (assets/simulator)
@@ -170,7 +171,7 @@ def test_static_run_allan_recovers_the_noise(tmp_path):
     # enough to dominate it: the white/walk crossing tau = sqrt(3) N / K is 0.1 s,
     # so many clusters pin the +1/2 line (over seeds 0-7 the fit's worst error was
     # 0.6 % on N and 16 % on K). With the shipped figures the crossing is near
-    # 100 s and K needs hours of data (tools/allan.py on a long static run).
+    # 100 s and K needs hours of data (python -m twin.allan on a long static run).
     N_g, K_g, N_a, K_a = 1.2e-4, 2e-3, 1.5e-3, 2.6e-2
     f = _imu_file(
         tmp_path,

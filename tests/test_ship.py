@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from twin import ship
+from twin.sea import ship
 from twin.errors import InputError
 
 

@@ -1,11 +1,11 @@
-"""The Table III friction fit (twin/table3.py, python -m twin.table3_fit): recovery of a known friction, the ensemble against twin.run."""
+"""The Table III friction fit (twin/validation/table3.py, python -m twin.table3_fit): recovery of a known friction, the ensemble against twin.run."""
 
 import json
 
 import pytest
 
 from twin import run as twin_run
-from twin import table3
+from twin.validation import table3
 from twin.cli import run_main
 from twin.params import default_path, set_keys
 from twin.table3_fit import main as fit_main

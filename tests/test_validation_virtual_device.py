@@ -1,6 +1,6 @@
 """Issue 8's acceptance fixture through the virtual device: a perturbed SYNTHETIC rig on the real serial path.
 
-The virtual device (tools/virtual_device.py, its own process on a pty) runs
+The virtual device (python -m twin.virtual_device, its own process on a pty) runs
 the twin with a motor constant 10 % high, 2 mN m of Coulomb friction and a
 gyro twice as noisy, its clock 50 ppm fast against the host and its tick
 counter jumping by 7 ms; twin.capture records a regular profile run from it
@@ -9,19 +9,19 @@ virtual device says what it is in its INFO reply, and the test adds the
 perturbations with --label-synthetic, so the run folder's meta.json and every
 report say SYNTHETIC.
 
-What is checked (the clock rule, twin/runs.py and twin/comparison.py): the
+What is checked (the clock rule, twin/runfolder/runs.py and twin/validation/comparison.py): the
 capture is on the controller's cycle clock, so against a nominal twin run
 the comparison uses the shared cycle clock (offset 0, drift 0, nothing
 fitted); the 7 ms is found where it is, as the tick jump capture repaired,
 and the 50 ppm as capture's device-vs-host drift; what the cross-correlation
 then shows is physics (the hardware lags, its schedule slips). Calibration
-(tools/calibrate.py) fits the friction to this capture and the motor constant
+(python -m twin.calibrate) fits the friction to this capture and the motor constant
 to a closed-loop sweep captured from the same perturbed device.
 
 Speed. The device-vs-host drift is measured against the host's clock over
 the capture's wall-clock span, from the earliest arrivals
-(twin.capture.estimate_drift_ppm). The virtual device sends each telemetry
-frame when its cycle is due (twin/virtual_device.py PtyPort.send), as the
+(twin.hardware.capture.estimate_drift_ppm). The virtual device sends each telemetry
+frame when its cycle is due (twin/hardware/virtual_device.py PtyPort.send), as the
 rig does, not when the 10 ms chunk holding it has been computed; so the
 arrival floor does not carry the chunk's compute time. Measured: at --speed 1
 (20 s of wall time) 48.9 to 51.7 ppm for the true 50 over 3 captures, 49.3 to
@@ -37,7 +37,6 @@ run at 8x.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import select
 import signal
@@ -47,8 +46,11 @@ from pathlib import Path
 
 import pytest
 
-from twin import capture, compare, imu, plant, upload
-from twin import protocol as P
+from twin import compare
+from twin.rig import plant
+from twin.sensor import imu
+from twin.hardware import capture, upload
+from twin.hardware import protocol as P
 from twin import run as twin_run
 from twin.cli import run_main
 from twin.params import default_path
@@ -75,10 +77,9 @@ SWEEP_SPEED = 8.0  # seen: a 10 s sweep captured in ~1.3 s wall
 
 
 def _calibrate_tool():
-    spec = importlib.util.spec_from_file_location("calibrate_tool", REPO / "tools" / "calibrate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from twin import calibrate
+
+    return calibrate
 
 
 def _captured(root: Path, name: str, profile: str, seconds: float, speed: float, device_flags: list[str],
@@ -127,10 +128,10 @@ def rig(tmp_path_factory):
     flags = ["--motor-params", str(motor), "--imu-params", str(imu_file), "--clock-drift-ppm", str(DRIFT_PPM),
              "--time-offset", str(TIME_OFFSET_S), "--time-offset-at", str(TIME_OFFSET_AT_S)]
     hw = _captured(root, "hw_virtual_synthetic", "regular", PROFILE_S, SPEED, flags, perturbations)
-    # The rig's motor identification (closed-loop sweep, tools/calibrate.py --sweep): no clock figure is
+    # The rig's motor identification (closed-loop sweep, python -m twin.calibrate --sweep): no clock figure is
     # read from it, so it runs fast.
     sweep = _captured(root, "hw_sweep_virtual_synthetic", "sweep", SWEEP_S, SWEEP_SPEED, flags, perturbations)
-    # The IMU's noise (tools/calibrate.py --static): a static run, also fast.
+    # The IMU's noise (python -m twin.calibrate --static): a static run, also fast.
     static = _captured(root, "hw_static_virtual_synthetic", "static", STATIC_S, SWEEP_SPEED, flags, perturbations)
     twin = root / "twin_nominal"  # same profile, axis, seed; the shipped parameter files
     assert twin_run.main(["--profile", "regular", "--duration", str(PROFILE_S), "--axis", "pitch", "--seed", "0",
@@ -140,7 +141,7 @@ def rig(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def calibration(rig):
-    """tools/calibrate.py on the captures, as on the rig: ``--sweep SWEEP --profile-run RUN``.
+    """python -m twin.calibrate on the captures, as on the rig: ``--sweep SWEEP --profile-run RUN``.
 
     The sweep's fit of the motor is biased by the friction it cannot model (g
     6 % low), and the profile run's torque balance by the 1 kHz log; the tool

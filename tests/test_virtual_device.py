@@ -1,6 +1,6 @@
 """End to end on a pseudo-terminal: virtual device, upload, capture, run folder; each fault injected.
 
-The device runs as its own process (tools/virtual_device.py, via -m) on a
+The device runs as its own process (python -m twin.virtual_device, via -m) on a
 real pty, as a user would start it. Each test checks the capture against the
 device's own record of every frame it produced (--record), so "kept every
 good frame" is checked frame by frame, not by counts alone.
@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import capture, hwrun, link, upload, virtual_device
-from twin import protocol as P
+from twin.runfolder import hwrun
+from twin.hardware import capture, link, upload, virtual_device
+from twin.hardware import protocol as P
 
 from _clock import drift_bound_ppm
 
@@ -35,7 +36,7 @@ START_TIMEOUT_S = 60.0  # importing MuJoCo and building the model, on a loaded m
 
 
 class Device:
-    """tools/virtual_device.py in a subprocess, with its record file (the acceptance test: as a user runs it)."""
+    """python -m twin.virtual_device in a subprocess, with its record file (the acceptance test: as a user runs it)."""
 
     def __init__(self, tmp_path: Path, *flags: str, speed: float = 4.0, name: str = "dev"):
         self.record = tmp_path / f"{name}_sent.csv"
@@ -149,14 +150,14 @@ def run_capture(port: str, out: Path, *extra: str) -> int:
 
 def test_end_to_end_real_time_clean_link(device_factory, tmp_path):
     dev = device_factory(speed=1.0, process=True)
-    tool = lambda name, *args: subprocess.run([sys.executable, str(REPO / "tools" / name), *args], cwd=tmp_path,  # noqa: E731
+    tool = lambda name, *args: subprocess.run([sys.executable, "-m", f"twin.{name}", *args], cwd=tmp_path,  # noqa: E731
                                               capture_output=True, text=True, timeout=120)
-    up = tool("upload.py", "--port", dev.path, "--profile", "regular", "--duration", "8")
+    up = tool("upload", "--port", dev.path, "--profile", "regular", "--duration", "8")
     assert up.returncode == 0, up.stderr
     assert "uploaded 801 points" in up.stdout
     out = tmp_path / "hw"
     t0 = time.monotonic()
-    cap = tool("capture.py", "--port", dev.path, "--out", str(out), "--duration", "5", "--start",
+    cap = tool("capture", "--port", dev.path, "--out", str(out), "--duration", "5", "--start",
                "--profile", "regular", "--profile-duration", "8")
     wall = time.monotonic() - t0
     assert cap.returncode == 0, cap.stderr
@@ -277,7 +278,7 @@ def test_killed_capture_loses_nothing_received(device_factory, tmp_path):
     dev = device_factory(speed=2.0)
     upload_profile(dev.path)
     raw = tmp_path / "hw.cap"
-    proc = subprocess.Popen([sys.executable, str(REPO / "tools" / "capture.py"), "--port", dev.path, "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "twin.capture", "--port", dev.path, "--out",
                              str(tmp_path / "hw"), "--start", "--quiet"], cwd=tmp_path)
     deadline = time.monotonic() + START_TIMEOUT_S
     # 45 kB: at least 500 telemetry frames even when each arrives in a record of its own (about 34 bytes
@@ -308,7 +309,7 @@ def test_upload_retries_through_a_lossy_link(device_factory, capsys):
 
 
 def _regular(seconds):
-    from twin.profile import model_profile
+    from twin.sea.profile import model_profile
 
     return model_profile("pitch", "regular", seconds).angle_rad
 
@@ -363,7 +364,7 @@ def test_bad_input_one_line_exit_2(tmp_path, monkeypatch, capsys, args, message)
 
 
 def test_bad_input_from_the_command_line(tmp_path):
-    r = subprocess.run([sys.executable, str(REPO / "tools" / "upload.py"), "--port", "/nonexistent/tty", "--profile",
+    r = subprocess.run([sys.executable, "-m", "twin.upload", "--port", "/nonexistent/tty", "--profile",
                         "regular"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.strip() == "upload.py: error: cannot open port /nonexistent/tty: " \
         "[Errno 2] could not open port /nonexistent/tty: [Errno 2] No such file or directory: '/nonexistent/tty'"

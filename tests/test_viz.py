@@ -1,4 +1,4 @@
-"""Rerun recordings of run folders, written to .rrd and read back (twin.viz, twin.view, twin.rundata).
+"""Rerun recordings of run folders, written to .rrd and read back (twin.viewing.viz, twin.view, twin.runfolder.rundata).
 
 The recordings are read with rerun.chunk.RrdReader (in the base rerun-sdk
 0.41 wheel; the catalog extra is not needed for it) and checked with the
@@ -14,7 +14,9 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from twin import plant, run, rundata, view
+from twin import run, view
+from twin.rig import plant
+from twin.runfolder import rundata
 from twin.cli import run_main
 
 TIMELINE = "profile_time"
@@ -32,7 +34,7 @@ IMU_SERIES = tuple(f"imu/{s}/{ax}/{kind}" for s in ("gyro_rad_s", "accel_m_s2") 
 @pytest.fixture(scope="module", autouse=True)
 def no_analytics_notice():
     """The rerun CLI prints a usage-data notice on its first run: turn it off for the test environment."""
-    from twin import viz
+    from twin.viewing import viz
 
     subprocess.run([viz.viewer_binary(), "analytics", "disable"], capture_output=True, timeout=30)
 
@@ -79,7 +81,7 @@ def view_origins(path):
 
 
 def verify(path):
-    from twin import viz
+    from twin.viewing import viz
 
     res = subprocess.run([viz.viewer_binary(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
@@ -214,7 +216,7 @@ def test_side_by_side_recording(twin_run, pair):
 
 
 def test_saturated_samples_are_marked(twin_run, tmp_path):
-    from twin import viz
+    from twin.viewing import viz
 
     folder = tmp_path / "sat"
     shutil.copytree(twin_run, folder, ignore=shutil.ignore_patterns("*.rrd"))
@@ -239,7 +241,7 @@ def test_saturated_samples_are_marked(twin_run, tmp_path):
 
 def test_hardware_run_with_nothing_optional(twin_run, tmp_path):
     """No IMU files, no profile.csv, no parameters: the recording has the controller and the rotor, no error."""
-    from twin import viz
+    from twin.viewing import viz
 
     hw = make_hardware_like(twin_run, tmp_path / "bare")
     shutil.rmtree(hw / "mav0")
@@ -325,14 +327,14 @@ def test_bad_input_is_one_line(twin_run, tmp_path, capsys):
 def test_without_viewer_options_rerun_is_not_imported(tmp_path):
     code = ("import sys; from twin import run; "
             f"assert run.main(['--profile', 'regular', '--duration', '0.2', '--no-imu', '--quiet', '--out', {str(tmp_path / 'r')!r}]) == 0; "
-            "assert 'rerun' not in sys.modules and 'twin.viz' not in sys.modules, 'rerun was imported'")
+            "assert 'rerun' not in sys.modules and 'twin.viewing.viz' not in sys.modules, 'rerun was imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert not (tmp_path / "r" / "run.rrd").exists()
 
 
 def test_trace_columns_are_the_run_folder_contract():
-    from twin.runs import TRACE_COLUMNS
+    from twin.runfolder.runs import TRACE_COLUMNS
 
     assert rundata.TRACE_COLUMNS == TRACE_COLUMNS
 

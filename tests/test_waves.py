@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from twin import waves
+from twin.sea import waves
 
 
 @pytest.mark.parametrize("spectrum,rtol", [("pierson-moskowitz", 1e-6), ("jonswap", 0.02)])

@@ -3,7 +3,7 @@
     python tools/bench.py [--repeat 3] [--batch-runs 40] [--hour] [--hours 1 3 10]
 
 Prints each figure (best of --repeat) and the ratios, for the compiled loop
-(the default, twin/_fastloop.c) and for the pure-Python reference loop
+(the default, twin/rig/_fastloop.c) and for the pure-Python reference loop
 (`--python-loop`, the "before"): (a) a bare mj_step loop with a trivial
 controller, (b) a whole twin.run of the regular 20 s profile with the IMU and
 the run folder. (c) batch generation, --batch-runs dataset runs against
@@ -35,9 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from twin import loop, plant, profile, run  # noqa: E402
-from twin.controller import SequenceController, load_controller  # noqa: E402
-from twin.encoder import Encoder, load_encoder  # noqa: E402
+from twin import run  # noqa: E402
+from twin.sea import profile
+from twin.rig import loop, plant
+from twin.rig.controller import SequenceController, load_controller  # noqa: E402
+from twin.rig.encoder import Encoder, load_encoder  # noqa: E402
 
 CYCLES = 200_100  # a 20 s profile: 2001 table points of 100 cycles
 

@@ -33,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import mujoco.batch  # noqa: E402
 
-from twin import dataset, plant  # noqa: E402
+from twin.rig import plant  # noqa: E402
+from twin.data import dataset
 
 BATCH_STEPS = 20000  # 2 s of 10 kHz stepping per simulation: long enough to be steady
 

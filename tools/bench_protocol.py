@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from twin import protocol as P  # noqa: E402
+from twin.hardware import protocol as P  # noqa: E402
 
 
 def telemetry_frames(n: int) -> list[bytes]:
@@ -47,7 +47,7 @@ def best(fn, repeat: int) -> float:
 
 def bench_pty(stream: bytes, n: int) -> float:
     """Seconds to push the stream through a pty into LinkProtocol on pyserial's reader thread."""
-    from twin.link import LinkProtocol, ReaderThread
+    from twin.hardware.link import LinkProtocol, ReaderThread
     import serial
 
     master, slave = os.openpty()

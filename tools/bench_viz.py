@@ -6,7 +6,7 @@ Two figures, each over --repeat fresh processes (rerun's import is only paid
 once per process, so every sample starts a new one):
 
 1. in process: after ``twin.run`` has written its folder, the time of
-   ``twin.view.record`` (import rerun and twin.viz, read the run folder back,
+   ``twin.view.record`` (import rerun and twin.viewing.viz, read the run folder back,
    log and write the .rrd), split into those parts;
 2. whole command: ``python -m twin.run --profile regular`` with and without
    ``--rrd``, alternated, and the difference of their medians. There the
@@ -43,7 +43,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     run.main(["--profile", "regular", "--out", str(out), "--quiet"])
 assert "rerun" not in sys.modules
 t0 = time.perf_counter()
-from twin import viz, rundata
+from twin.runfolder import rundata
+from twin.viewing import viz
 t1 = time.perf_counter()
 runs = [rundata.read_run(out)]
 t2 = time.perf_counter()
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
                              cwd=REPO, capture_output=True, text=True, check=True)
         parts.append(json.loads(res.stdout.strip().splitlines()[-1]))
     med = {k: statistics.median(p[k] for p in parts) for k in ("import_s", "read_s", "write_s", "total_s")}
-    print(f"in process, median of {args.repeat}: import rerun + twin.viz {med['import_s']:.3f} s, read run folder "
+    print(f"in process, median of {args.repeat}: import rerun + twin.viewing.viz {med['import_s']:.3f} s, read run folder "
           f"{med['read_s']:.3f} s, log + write .rrd {med['write_s']:.3f} s; total {med['total_s']:.3f} s "
           f"(max {max(p['total_s'] for p in parts):.3f} s)")
     print(f"rrd size: {parts[0]['rrd_bytes'] / 1e6:.1f} MB for a 20 s run (1 kHz trace, 1 kHz IMU)")

@@ -6,7 +6,7 @@
     python tools/firmware_replay.py edge --out DIR
         the hand-made edge cases (edge_cases()), one folder each
     python tools/firmware_replay.py run DIR/table.csv DIR/encoder.csv --out py.csv
-        the Python port (twin.controller.SequenceController) on those readings
+        the Python port (twin.rig.controller.SequenceController) on those readings
     python tools/firmware_replay.py compare DIR/table.csv DIR/encoder.csv
         both (the C side is firmware/build/host/replay, `make -C firmware host`),
         prints the step-index mismatches and the largest command difference
@@ -42,9 +42,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from twin import loop, plant, profile  # noqa: E402
-from twin.controller import ControllerParams, SequenceController, load_controller  # noqa: E402
-from twin.encoder import Encoder, load_encoder  # noqa: E402
+from twin.sea import profile  # noqa: E402
+from twin.rig import loop, plant
+from twin.rig.controller import ControllerParams, SequenceController, load_controller  # noqa: E402
+from twin.rig.encoder import Encoder, load_encoder  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 
 C_REPLAY = REPO / "firmware" / "build" / "host" / "replay"
@@ -195,7 +196,7 @@ STEP_RAD = 2.0 * math.pi / COUNTS
 
 
 def count_of(angle_rad: float) -> int:
-    """The AS5048A count nearest to an angle (twin.encoder's rounding)."""
+    """The AS5048A count nearest to an angle (twin.rig.encoder's rounding)."""
     return int(math.floor(angle_rad / STEP_RAD + 0.5)) % COUNTS
 
 

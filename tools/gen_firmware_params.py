@@ -4,9 +4,9 @@
 
 `make -C firmware` runs this (the header is a build output, gitignored, never
 edited or committed), so the C controller gets exactly the numbers the Python
-twin loads: the same loaders (twin.controller.load_controller,
-twin.plant.load_motor / command_limit, twin.encoder.load_encoder,
-twin.imu.load_imu) read the same files, and nothing is copied by hand.
+twin loads: the same loaders (twin.rig.controller.load_controller,
+twin.rig.plant.load_motor / command_limit, twin.rig.encoder.load_encoder,
+twin.sensor.imu.load_imu) read the same files, and nothing is copied by hand.
 
 Every float is written as its float32 value (9 significant digits, which
 identify a float32 uniquely) with an `f` suffix, so the compiled constant is
@@ -27,9 +27,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))  # run from a checkout without `pip install -e .` too
 
-from twin import imu, plant  # noqa: E402
-from twin.controller import load_controller  # noqa: E402
-from twin.encoder import load_encoder  # noqa: E402
+from twin.rig import plant  # noqa: E402
+from twin.sensor import imu
+from twin.rig.controller import load_controller  # noqa: E402
+from twin.rig.encoder import load_encoder  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 from twin.params import default_path  # noqa: E402
 
@@ -96,7 +97,7 @@ def header_text(paths: dict[str, Path]) -> str:
         f"#define TWIN_KP_PER_RAD {f32_array(c.kp_per_rad)}",
         f"#define TWIN_KI_PER_RAD_S {f32_array(c.ki_per_rad_s)}",
         "",
-        f"/* {rel['motor']}: Constrained() bound = twin.plant.command_limit = supply_v / driver_gain_v_per_unit */",
+        f"/* {rel['motor']}: Constrained() bound = twin.rig.plant.command_limit = supply_v / driver_gain_v_per_unit */",
         f"#define TWIN_COMMAND_LIMIT {f32(limit)}  /* {motor.supply_v!r} / {motor.driver_gain_v_per_unit!r} = {limit!r} */",
         f"#define TWIN_SUPPLY_V {f32(motor.supply_v)}  /* supply_v = {motor.supply_v!r} */",
         f"#define TWIN_DRIVER_GAIN_V_PER_UNIT {f32(motor.driver_gain_v_per_unit)}  /* driver_gain_v_per_unit = {motor.driver_gain_v_per_unit!r} */",

@@ -3,7 +3,7 @@
     python tools/protocol_vectors.py            # (re)write the file
     python tools/protocol_vectors.py --check    # exit 1 if the file differs from what the code gives
 
-The vectors come from twin/protocol.py; tests/test_protocol.py checks the file
+The vectors come from twin/hardware/protocol.py; tests/test_protocol.py checks the file
 is current and checks the encoder against hand-built bytes, so a change to the
 protocol shows up as a diff of this file that the C side must follow.
 Every float is exactly representable in float32 (the wire type), so the JSON
@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from twin import protocol as P  # noqa: E402
+from twin.hardware import protocol as P  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "tests" / "vectors" / "protocol_vectors.json"
 

@@ -3,7 +3,7 @@
     python tools/screenshot_viewer.py pair.rrd --out docs/rerun_side_by_side.png \
         --node-modules /tmp/shot/node_modules
 
-Serves the .rrd with ``rerun --serve-web`` on 127.0.0.1 (twin.viz.served),
+Serves the .rrd with ``rerun --serve-web`` on 127.0.0.1 (twin.viewing.viz.served),
 opens it in Debian's chromium driven by playwright-core (npm), waits for the
 WebAssembly viewer to draw, and saves the page. Needs, for this script only:
 ``apt-get install chromium`` and ``npm install playwright-core`` (the tests
@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from twin import viz  # noqa: E402
+from twin.viewing import viz  # noqa: E402
 from twin.cli import run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 

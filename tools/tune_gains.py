@@ -11,9 +11,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from twin import tuning  # noqa: E402
+from twin.rig import tuning  # noqa: E402
 from twin.cli import Parser, atomic_file, run_main  # noqa: E402
-from twin.controller import load_schedule  # noqa: E402
+from twin.rig.controller import load_schedule  # noqa: E402
 from twin.params import default_path  # noqa: E402
 
 
@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     for v, kp, ki, wc, pm in zip(*(table[k] for k in ("speeds_rad_s", "kp_per_rad", "ki_per_rad_s", "wc_rad_s", "pm_deg"))):
         print(f"{v:12.3f} {kp:10.3f} {ki:12.2f} {wc / 6.283185307:13.1f} {pm:7.1f} {tuning.bandwidth_hz(kp, ki):13.1f}")
     if args.plot_dir:
-        from twin import plots
+        from twin.viewing import plots
 
         Path(args.plot_dir).mkdir(parents=True, exist_ok=True)
         for name, fig in (("fig8_gains.png", plots.gain_table_figure(table)), ("fig9_complementary.png", plots.complementary_figure(table))):

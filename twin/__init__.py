@@ -1,15 +1,17 @@
 """twin: a MuJoCo digital twin of the single-actuator pitch/roll wave simulator.
 
-The pipeline (docs/design.md): waves -> ship model -> 10 ms motion profile ->
+The pipeline (docs/architecture.md): waves -> ship model -> 10 ms motion profile ->
 sequence controller at 10 kHz -> MuJoCo plant with encoder and IMU -> run folder.
-Each stage is a module of its own; the numerics import no I/O or plotting.
+Each stage is a subpackage (sea, rig, sensor, runfolder, sim, hardware, validation,
+data, viewing) that imports only the stages below it; the modules at this level are
+the foundation (errors, params, cli) and the commands (``python -m twin.<command>``).
 """
 
 __version__ = "0.1.0"
 
-# The library API (twin/api.py, twin/rigparams.py), imported on first use: `import twin` alone loads
+# The library API (twin/sim/api.py, twin/sim/rigparams.py), imported on first use: `import twin` alone loads
 # no MuJoCo, so that a command's start stays as light as it is.
-_API = {"simulate": "twin.api", "Run": "twin.api", "Params": "twin.rigparams", "load_params": "twin.rigparams"}
+_API = {"simulate": "twin.sim.api", "Run": "twin.sim.api", "Params": "twin.sim.rigparams", "load_params": "twin.sim.rigparams"}
 __all__ = ["simulate", "Run", "Params", "load_params"]
 
 

@@ -1,310 +1,357 @@
-"""Overlapping Allan deviation and the noise figures read off it (numerics only).
+"""Allan deviation of a run's IMU log: noise figures, a plot and a fitted imu.toml.
 
-For rate data y (gyro rad/s, accelerometer m/s^2) sampled at fs, the phase is
-x_j = sum_{i<j} y_i / fs and, at tau = m / fs,
+    python -m twin.allan RUN                        # RUN/mav0/imu0/data.csv -> RUN/allan/
+    python -m twin.allan RUN --out DIR --params assets/params/imu.toml
+    python -m twin.allan --bandwidth-figure docs/imu_bandwidth.png
 
-    AVAR(tau) = sum_i (x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 tau^2 (N + 1 - 2m))
+RUN is a run folder (twin or hardware; a --profile static run for noise
+analysis) or an EuRoC imu data.csv itself. Written to --out (default
+RUN/allan/): allan.csv (the overlapping Allan deviation of the six channels at
+octave taus), allan_fit.csv (per channel: white-noise density N, random walk K,
+bias instability B, the Gauss-Markov bias read off the hump), allan.png
+(log-log, with the fitted lines) and imu_fitted.toml (the --params file with
+the noise terms replaced by the fit; load_imu reads it).
 
-over every i (the overlapping estimator, as allantools' ``oadev``), at octave
-taus m = 1, 2, 4, ... The figures follow IEEE Std 952 and kalibr:
-
-- white noise density N: the -1/2 slope line sigma = N / sqrt(tau), fitted on
-  the short-tau points whose local slope is -1/2, read at tau = 1 s;
-- random walk K: the +1/2 slope line sigma = K sqrt(tau / 3), fitted on the
-  long-tau points whose local slope is +1/2 (K is the line at tau = 3 s);
-- bias instability B: the flat minimum sigma_min / 0.664 (0.664 =
-  sqrt(2 ln 2 / pi), the flicker floor's factor), at tau_min.
-
-Where the curve never reaches a slope, the figure is an upper bound and says so.
+--bandwidth-figure draws docs/imu_bandwidth.png instead: the accelerometer of
+an IMU 30 mm off the axis under the 10 ms staircase's 100 Hz vibration, at
+three of the MAX21100's accelerometer bandwidths (odr/3, odr/9, odr/48),
+sampled at 1 kHz phase-locked to the staircase (docs/design.md, Motor).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
-# sqrt(2 ln 2 / pi): the Allan deviation's flat floor for flicker noise of
-# bias instability B is 0.664 B (IEEE Std 952).
-FLICKER_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
-# First-order Gauss-Markov: Allan peak 0.6174 sigma at tau = 1.8927 T
-# (maximum of sqrt((2a - 3 + 4 exp(-a) - exp(-2a)) / a^2), a = tau / T).
-GM_ADEV_PEAK = 0.6174
-GM_ADEV_PEAK_TAU = 1.8927
-# A point belongs to a slope's line when its local log-log slope is within
-# this of the line's slope. The white region's estimates are precise; the
-# random walk's, at long tau with few clusters, scatter more.
-WHITE_SLOPE_TOLERANCE = 0.1
-WALK_SLOPE_TOLERANCE = 0.2
-# Taus with fewer independent clusters than this are too scattered to use.
-MIN_CLUSTERS = 4
-# The Gauss-Markov hump is read only where the clusters are many enough for
-# the variance's scatter (about 1/sqrt(clusters)) to stay well below it.
-GM_MIN_CLUSTERS = 16
+
+from twin.sensor import allan, imu
+from twin.cli import Parser, atomic_file, run_main
+from twin.errors import InputError
+from twin.params import default_path
+
+CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+UNITS = ("rad/s",) * 3 + ("m/s^2",) * 3
+MIN_SAMPLES = 100
+# The ImuParams keys an Allan analysis of a static log replaces.
+FITTED_KEYS = (
+    "gyro_noise_density_rad_s_rthz", "gyro_bias_sigma_rad_s", "gyro_bias_correlation_time_s",
+    "gyro_random_walk_rad_s2_rthz",
+    "accel_noise_density_m_s2_rthz", "accel_bias_sigma_m_s2", "accel_bias_correlation_time_s",
+    "accel_random_walk_m_s3_rthz",
+)
 
 
-@dataclasses.dataclass(frozen=True)
-class AllanDeviation:
-    """Allan deviation of one or more channels at common taus.
+# ---- reading the log --------------------------------------------------------------
 
-    Attributes
-    ----------
-    tau_s : array (K,)
-        Averaging times.
-    adev : array (K,) or (K, C)
-        Overlapping Allan deviation, the channels' unit.
-    n_terms : array (K,)
-        Overlapping differences summed at each tau.
-    n_samples : int
-        Samples per channel.
-    rate_hz : float
-        Sample rate.
-    """
-
-    tau_s: np.ndarray
-    adev: np.ndarray
-    n_terms: np.ndarray
-    n_samples: int
-    rate_hz: float
-
-    @property
-    def clusters(self) -> np.ndarray:
-        """Independent (non-overlapping) clusters at each tau: N / m."""
-        return self.n_samples / np.rint(self.tau_s * self.rate_hz)
+def imu_csv_path(source: str | Path) -> Path:
+    """The data.csv of a run folder, or the file itself."""
+    source = Path(source)
+    if source.is_dir():
+        path = source / "mav0" / "imu0" / "data.csv"
+        if not path.is_file():
+            raise InputError(f"{source}: no mav0/imu0/data.csv in this run folder")
+        return path
+    if not source.is_file():
+        raise InputError(f"{source}: no such run folder or file")
+    return source
 
 
-@dataclasses.dataclass(frozen=True)
-class NoiseFit:
-    """Noise figures of one channel read off its Allan deviation.
-
-    Attributes
-    ----------
-    white_density : float
-        N [unit / sqrt(Hz)], the -1/2 line at tau = 1 s.
-    random_walk : float
-        K [unit / s / sqrt(Hz)], the +1/2 line at tau = 3 s.
-    bias_instability : float
-        B [unit], the minimum / 0.664.
-    tau_min_s : float
-        Where the minimum lies.
-    adev_min : float
-        The minimum.
-    white_taus_s, walk_taus_s : tuple of float
-        The taus each line was fitted on.
-    random_walk_is_bound, bias_instability_is_bound : bool
-        True where the curve never turned up: the figure is an upper bound.
-    """
-
-    white_density: float
-    random_walk: float
-    bias_instability: float
-    tau_min_s: float
-    adev_min: float
-    white_taus_s: tuple[float, ...]
-    walk_taus_s: tuple[float, ...]
-    random_walk_is_bound: bool
-    bias_instability_is_bound: bool
-
-    def white_line(self, tau_s: np.ndarray) -> np.ndarray:
-        """The fitted -1/2 line N / sqrt(tau)."""
-        return self.white_density / np.sqrt(tau_s)
-
-    def walk_line(self, tau_s: np.ndarray) -> np.ndarray:
-        """The fitted +1/2 line K sqrt(tau / 3)."""
-        return self.random_walk * np.sqrt(np.asarray(tau_s) / 3.0)
-
-    def gauss_markov(self, allan: AllanDeviation, channel: int | None = None) -> tuple[float, float]:
-        """A first-order Gauss-Markov bias (sigma, correlation time) for the hump above the lines.
-
-        Approximate: what is left of the Allan variance once the white and
-        random-walk lines' variances are taken off is read as a Gauss-Markov
-        process whose Allan peak (0.6174 sigma at tau = 1.8927 T) is the largest
-        residual between tau_min and the random-walk region. Zero sigma where the residual is not
-        significant (below a fifth of the variance there), e.g. for white
-        noise and random walk alone.
-
-        Parameters
-        ----------
-        allan : AllanDeviation
-            The curve this fit was read off.
-        channel : int, optional
-            Its column, as given to fit_noise.
-
-        Returns
-        -------
-        (float, float)
-            Steady-state sigma [unit] and correlation time [s].
-        """
-        adev = allan.adev if channel is None else allan.adev[:, channel]
-        # Between the minimum and the random-walk region, where clusters are
-        # many enough for a residual to mean something.
-        usable = (allan.clusters >= GM_MIN_CLUSTERS) & (allan.tau_s >= self.tau_min_s)
-        if not self.random_walk_is_bound:
-            usable &= allan.tau_s < self.walk_taus_s[0]
-        tau, var = allan.tau_s[usable], adev[usable] ** 2
-        if tau.size == 0:
-            return 0.0, self.tau_min_s / GM_ADEV_PEAK_TAU
-        residual = var - self.white_density**2 / tau - self.random_walk**2 * tau / 3.0
-        i = int(np.argmax(residual))
-        if residual[i] < 0.2 * var[i]:
-            return 0.0, float(tau[i]) / GM_ADEV_PEAK_TAU
-        return math.sqrt(residual[i]) / GM_ADEV_PEAK, float(tau[i]) / GM_ADEV_PEAK_TAU
-
-
-def octave_m(n_samples: int) -> np.ndarray:
-    """Cluster sizes m = 1, 2, 4, ... with at least two overlapping differences."""
-    m_max = (n_samples - 1) // 2
-    if m_max < 1:
-        raise ValueError(f"need at least 3 samples for an Allan deviation, got {n_samples}")
-    return 2 ** np.arange(int(math.floor(math.log2(m_max))) + 1)
-
-
-def overlapping_adev(y: np.ndarray, rate_hz: float, m: np.ndarray | None = None) -> AllanDeviation:
-    """Overlapping Allan deviation of rate data.
+def read_euroc_imu(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Timestamps [ns] and the six channels of an EuRoC imu data.csv.
 
     Parameters
     ----------
-    y : array (N,) or (N, C)
-        Samples, evenly spaced; columns are channels.
-    rate_hz : float
-        Sample rate.
-    m : array of int, optional
-        Cluster sizes (tau = m / rate_hz); default octaves, octave_m(N).
+    path : str or Path
+        A file whose first line is the EuRoC header (twin.sensor.imu.EUROC_IMU_HEADER).
 
     Returns
     -------
-    AllanDeviation
+    (array (N,) of int64, array (N, 6))
+        Evenly spaced samples: gyro rad/s then accelerometer m/s^2.
+
+    Raises
+    ------
+    InputError
+        Wrong header, unreadable rows, too few samples, times that do not
+        increase or a gap (the Allan deviation needs evenly spaced samples).
     """
-    y = np.asarray(y, dtype=np.float64)
-    if not rate_hz > 0:
-        raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
-    single = y.ndim == 1
-    y2 = y[:, None] if single else y
-    if y2.ndim != 2:
-        raise ValueError(f"y must be N or N x C, got shape {y.shape}")
-    n = y2.shape[0]
-    m = octave_m(n) if m is None else np.asarray(m, dtype=np.int64)
-    if np.any(m < 1) or np.any(2 * m > n - 1):
-        raise ValueError(f"cluster sizes must lie in 1..{(n - 1) // 2}")
-    tau = m / rate_hz
-    n_terms = n + 1 - 2 * m
-    adev = np.empty((m.size, y2.shape[1]))
-    for c in range(y2.shape[1]):
-        # Mean removed first: the Allan deviation ignores it, and the phase's
-        # cumulative sum stays small, keeping its rounding error far below the
-        # differences taken from it.
-        x = np.concatenate(([0.0], np.cumsum(y2[:, c] - y2[:, c].mean()))) / rate_hz
-        for j, mj in enumerate(m):
-            d = x[2 * mj:] - 2.0 * x[mj:-mj] + x[: -2 * mj]
-            adev[j, c] = math.sqrt(np.dot(d, d) / (2.0 * tau[j] ** 2 * n_terms[j]))
-    return AllanDeviation(tau_s=tau, adev=adev[:, 0] if single else adev, n_terms=n_terms,
-                          n_samples=n, rate_hz=float(rate_hz))
+    path = Path(path)
+    try:
+        with path.open() as f:
+            header = f.readline().strip()
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file (expected a EuRoC imu data.csv)") from None
+    if header != imu.EUROC_IMU_HEADER:
+        raise InputError(f"{path}: line 1 is not the EuRoC imu header {imu.EUROC_IMU_HEADER!r}")
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.float64, ndmin=2)
+        stamps = np.loadtxt(path, delimiter=",", skiprows=1, usecols=0, dtype=np.int64, ndmin=1)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: {str(e).splitlines()[0]}") from None
+    if table.shape[0] < MIN_SAMPLES:
+        raise InputError(f"{path}: {table.shape[0]} samples; the Allan deviation needs at least {MIN_SAMPLES}")
+    if table.shape[1] != 7:
+        raise InputError(f"{path}: expected 7 columns (timestamp and six channels), got {table.shape[1]}")
+    if not np.all(np.isfinite(table[:, 1:])):
+        row = int(np.flatnonzero(~np.all(np.isfinite(table[:, 1:]), axis=1))[0])
+        raise InputError(f"{path}: line {row + 2}: empty or non-finite value")
+    steps = np.diff(stamps)
+    if np.any(steps <= 0):
+        raise InputError(f"{path}: line {int(np.flatnonzero(steps <= 0)[0]) + 3}: timestamp does not increase")
+    median = float(np.median(steps))
+    if np.any(steps > 1.5 * median):
+        i = int(np.flatnonzero(steps > 1.5 * median)[0])
+        raise InputError(f"{path}: line {i + 3}: gap of {steps[i] / 1e6:g} ms (samples are {median / 1e6:g} ms apart); "
+                         "the Allan deviation needs an unbroken log")
+    return stamps, table[:, 1:]
 
 
-def local_slopes(tau_s: np.ndarray, adev: np.ndarray) -> np.ndarray:
-    """d log(adev) / d log(tau) at each point (centred; one-sided at the ends)."""
-    return np.gradient(np.log(adev), np.log(tau_s))
+# ---- the fitted parameter file ----------------------------------------------------------
 
-
-def _runs(mask: np.ndarray) -> list[np.ndarray]:
-    idx = np.flatnonzero(mask)
-    if idx.size == 0:
-        return []
-    return np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-
-
-def fit_noise(allan: AllanDeviation, channel: int | None = None) -> NoiseFit:
-    """Read N, K and B off one channel's Allan deviation.
-
-    Parameters
-    ----------
-    allan : AllanDeviation
-        From overlapping_adev.
-    channel : int, optional
-        Column of a multi-channel result.
-
-    Returns
-    -------
-    NoiseFit
-        The fixed-slope lines are least-squares fits in log space, weighted
-        by the number of independent clusters at each tau.
-    """
-    adev = allan.adev if channel is None else allan.adev[:, channel]
-    if adev.ndim != 1:
-        raise ValueError("give the channel of a multi-channel Allan deviation")
-    usable = allan.clusters >= MIN_CLUSTERS
-    usable[0] = True
-    tau, sig, w = allan.tau_s[usable], adev[usable], allan.clusters[usable]
-    if np.any(sig <= 0):
-        raise ValueError("the Allan deviation has zero values (constant data?)")
-    slope = local_slopes(tau, sig) if tau.size > 1 else np.array([-0.5])
-    i_min = int(np.argmin(sig))
-    # Bias instability: the minimum; a bound when the curve still falls at the end.
-    bias_bound = i_min == tau.size - 1
-    # White noise: the first run of -1/2 slopes at or before the minimum.
-    runs = _runs((np.abs(slope + 0.5) <= WHITE_SLOPE_TOLERANCE) & (np.arange(tau.size) <= i_min))
-    white_idx = runs[0] if runs else np.array([int(np.argmin(np.abs(slope[: i_min + 1] + 0.5)))])
-    # Random walk: +1/2 slopes past the minimum; the longest run, latest if tied.
-    runs = _runs((np.abs(slope - 0.5) <= WALK_SLOPE_TOLERANCE) & (np.arange(tau.size) > i_min))
-    walk_bound = not runs
-    # Not reached: the +1/2 line through the last point bounds K from above.
-    walk_idx = max(runs[::-1], key=len) if runs else np.array([tau.size - 1])
-    var = sig**2
-
-    def line_fit(idx: np.ndarray, half_slope: float, other: np.ndarray) -> float:
-        # Fixed-slope line in log space through the points, each point's
-        # variance less what the other line contributes there (variances add),
-        # so that the corner between the two regions does not bias the fit.
-        v = var[idx] - other[idx]
-        v = np.where(v > 0.25 * var[idx], v, 0.25 * var[idx])
-        return float(np.average(0.5 * np.log(v) - half_slope * np.log(tau[idx]), weights=w[idx]))
-
-    n_var = np.exp(2 * line_fit(white_idx, -0.5, np.zeros_like(var))) / tau
-    k_var = np.exp(2 * line_fit(walk_idx, 0.5, n_var if not walk_bound else np.zeros_like(var))) * tau
-    log_n = line_fit(white_idx, -0.5, k_var if not walk_bound else np.zeros_like(var))
-    # k_var is K^2 tau / 3 written as exp(2 c) tau with c the line's log level at
-    # tau = 1 s; K = sqrt(3) exp(c).
-    log_k = 0.5 * math.log(3.0) + line_fit(walk_idx, 0.5, np.exp(2 * log_n) / tau if not walk_bound else np.zeros_like(var))
-    return NoiseFit(
-        white_density=math.exp(log_n),
-        random_walk=math.exp(log_k),
-        bias_instability=float(sig[i_min]) / FLICKER_FLOOR,
-        tau_min_s=float(tau[i_min]),
-        adev_min=float(sig[i_min]),
-        white_taus_s=tuple(float(v) for v in tau[white_idx]),
-        walk_taus_s=tuple(float(v) for v in tau[walk_idx]),
-        random_walk_is_bound=walk_bound,
-        bias_instability_is_bound=bias_bound,
+def fitted_params(base: imu.ImuParams, rate_hz: float, fits: list[allan.NoiseFit],
+                  gm: list[tuple[float, float]]) -> tuple[imu.ImuParams, list[str]]:
+    """The base parameters with the noise terms replaced by the fit, and notes."""
+    notes = []
+    odr = base.odr_hz
+    nearest = min(imu.ODRS_HZ, key=lambda f: abs(f / rate_hz - 1))
+    if abs(nearest / rate_hz - 1) <= 0.01:
+        odr = nearest
+    else:
+        notes.append(f"the log's rate {rate_hz:.6g} Hz is no MAX21100 ODR; odr_hz kept at {odr:g}")
+    divisor = imu.accel_bandwidth_divisor(base) or 48
+    g, a = fits[:3], fits[3:]
+    p = dataclasses.replace(
+        base,
+        odr_hz=odr,
+        accel_bandwidth_hz=odr / divisor,
+        gyro_noise_density_rad_s_rthz=tuple(f.white_density for f in g),
+        gyro_random_walk_rad_s2_rthz=tuple(f.random_walk for f in g),
+        gyro_bias_sigma_rad_s=tuple(s for s, _ in gm[:3]),
+        gyro_bias_correlation_time_s=tuple(t for _, t in gm[:3]),
+        accel_noise_density_m_s2_rthz=tuple(f.white_density for f in a),
+        accel_random_walk_m_s3_rthz=tuple(f.random_walk for f in a),
+        accel_bias_sigma_m_s2=tuple(s for s, _ in gm[3:]),
+        accel_bias_correlation_time_s=tuple(t for _, t in gm[3:]),
     )
+    for name, f in zip(CHANNELS, fits):
+        if f.random_walk_is_bound:
+            notes.append(f"{name}: the +1/2 slope was not reached; random walk is an upper bound")
+        if f.bias_instability_is_bound:
+            notes.append(f"{name}: the curve still falls at the longest tau; bias instability is an upper bound")
+    return p, notes
 
 
-def gauss_markov_adev(tau_s: np.ndarray, sigma: float, correlation_time_s: float) -> np.ndarray:
-    """Analytic Allan deviation of a first-order Gauss-Markov process.
-
-    Parameters
-    ----------
-    tau_s : array
-        Averaging times.
-    sigma : float
-        Steady-state standard deviation.
-    correlation_time_s : float
-        Correlation time T.
-
-    Returns
-    -------
-    array
-        sigma * sqrt((2a - 3 + 4 exp(-a) - exp(-2a)) / a^2), a = tau / T.
-    """
-    a = np.asarray(tau_s, dtype=float) / correlation_time_s
-    return sigma * np.sqrt((2 * a - 3 + 4 * np.exp(-a) - np.exp(-2 * a)) / a**2)
+def fitted_toml(params: imu.ImuParams, source: str, base_path: Path, notes: list[str]) -> str:
+    comments = {name: f"fitted: python -m twin.allan {source}" for name in FITTED_KEYS}
+    comments["gyro_bias_sigma_rad_s"] += (
+        "\nGauss-Markov read off the Allan hump above the white and random-walk lines (twin/sensor/allan.py)")
+    header = (f"MAX21100 parameters with the noise terms fitted by `python -m twin.allan {source}`.\n"
+              f"Every other value is copied from {base_path}, where its origin is given.\n"
+              + "".join(f"note: {n}\n" for n in notes))
+    return imu.imu_toml(params, header=header, comments=comments)
 
 
-def model_adev(tau_s: np.ndarray, white_density: float, random_walk: float,
-               gm_sigma: float = 0.0, gm_correlation_time_s: float = 1.0) -> np.ndarray:
-    """Allan deviation of white noise + random walk + Gauss-Markov bias (variances add)."""
-    tau_s = np.asarray(tau_s, dtype=float)
-    var = white_density**2 / tau_s + random_walk**2 * tau_s / 3.0
-    if gm_sigma > 0:
-        var = var + gauss_markov_adev(tau_s, gm_sigma, gm_correlation_time_s) ** 2
-    return np.sqrt(var)
+# ---- outputs ---------------------------------------------------------------------------
+
+def allan_csv(result: allan.AllanDeviation) -> str:
+    lines = ["tau_s,clusters," + ",".join(f"{c}_adev" for c in CHANNELS)]
+    for j, tau in enumerate(result.tau_s):
+        lines.append(f"{float(tau)!r},{result.clusters[j]:.6g}," + ",".join(f"{v:.9e}" for v in result.adev[j]))
+    return "\n".join(lines) + "\n"
+
+
+def fit_csv(fits: list[allan.NoiseFit], gm: list[tuple[float, float]]) -> str:
+    lines = ["channel,unit,white_density_unit_rthz,random_walk_unit_s_rthz,random_walk_is_bound,"
+             "bias_instability_unit,bias_instability_is_bound,tau_min_s,gm_sigma_unit,gm_correlation_time_s"]
+    for name, unit, f, (s, t) in zip(CHANNELS, UNITS, fits, gm):
+        lines.append(f"{name},{unit},{f.white_density:.6e},{f.random_walk:.6e},{str(f.random_walk_is_bound).lower()},"
+                     f"{f.bias_instability:.6e},{str(f.bias_instability_is_bound).lower()},{f.tau_min_s:g},{s:.6e},{t:.6g}")
+    return "\n".join(lines) + "\n"
+
+
+def _agg():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    with atomic_file(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=120)
+
+
+def allan_figure(result: allan.AllanDeviation, fits: list[allan.NoiseFit], title: str):
+    plt = _agg()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    colors = ("tab:red", "tab:green", "tab:blue")
+    for panel, (ax, label, unit) in enumerate(zip(axes, ("gyroscope", "accelerometer"), ("rad/s", "m/s$^2$"))):
+        for i in range(3):
+            c = 3 * panel + i
+            f = fits[c]
+            ax.loglog(result.tau_s, result.adev[:, c], "o-", ms=3, color=colors[i], label=f"{'xyz'[i]}")
+            ax.loglog(result.tau_s, f.white_line(result.tau_s), ":", color=colors[i], lw=0.9)
+            ax.loglog(result.tau_s, f.walk_line(result.tau_s), "--", color=colors[i], lw=0.9)
+            ax.plot([f.tau_min_s], [f.adev_min], "s", mfc="none", color=colors[i], ms=8)
+        ax.text(0.02, 0.03, "\n".join(
+            f"{'xyz'[i]}: N {fits[3 * panel + i].white_density:.3g}, K {fits[3 * panel + i].random_walk:.3g}"
+            f"{' (bound)' if fits[3 * panel + i].random_walk_is_bound else ''}, B {fits[3 * panel + i].bias_instability:.3g}"
+            for i in range(3)), transform=ax.transAxes, fontsize=8, va="bottom")
+        curves = result.adev[:, 3 * panel:3 * panel + 3]
+        ax.set_ylim(0.3 * curves.min(), 2.0 * curves.max())  # the lines would stretch it
+        ax.set_xlabel(r"$\tau$ [s]")
+        ax.set_ylabel(f"Allan deviation [{unit}]")
+        ax.set_title(f"{label}: dotted -1/2 line (N at 1 s), dashed +1/2 line (K), square: minimum (0.664 B)", fontsize=8)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def analyse(args) -> int:
+    csv_path = imu_csv_path(args.run)
+    base_path = Path(args.params) if args.params else default_path("imu")
+    base = imu.load_imu(base_path)
+    out = Path(args.out) if args.out else (Path(args.run) if Path(args.run).is_dir() else csv_path.parent) / "allan"
+    stamps, data = read_euroc_imu(csv_path)
+    rate_hz = (stamps.size - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+    print(f"read {csv_path}: {stamps.size} samples at {rate_hz:.6g} Hz ({stamps.size / rate_hz:.1f} s)")
+    result = allan.overlapping_adev(data, rate_hz)
+    fits = [allan.fit_noise(result, c) for c in range(6)]
+    gm = [fits[c].gauss_markov(result, c) for c in range(6)]
+    params, notes = fitted_params(base, rate_hz, fits, gm)
+    # What we write must load back (it goes through the same checks as any file).
+    imu.check_imu(params, "fitted parameters")
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_file(out / "allan.csv") as f:
+        f.write(allan_csv(result))
+    with atomic_file(out / "allan_fit.csv") as f:
+        f.write(fit_csv(fits, gm))
+    with atomic_file(out / "imu_fitted.toml") as f:
+        f.write(fitted_toml(params, str(args.run), base_path, notes))
+    if not args.no_plot:
+        _save(allan_figure(result, fits, f"Overlapping Allan deviation of {csv_path}"), out / "allan.png")
+    print(f"{'channel':8} {'N [u/rtHz]':>12} {'K [u/s/rtHz]':>14} {'B [u]':>11} {'tau_min s':>10} {'GM sigma':>10} {'GM T s':>8}")
+    for name, f, (s, t) in zip(CHANNELS, fits, gm):
+        print(f"{name:8} {f.white_density:12.4e} {f.random_walk:13.4e}{'<' if f.random_walk_is_bound else ' '} "
+              f"{f.bias_instability:10.4e}{'<' if f.bias_instability_is_bound else ' '} {f.tau_min_s:10.4g} {s:10.3e} {t:8.4g}")
+    for n in notes:
+        print(f"note: {n}")
+    print(f"wrote {out}/allan.csv, allan_fit.csv, imu_fitted.toml" + ("" if args.no_plot else ", allan.png"))
+    return 0
+
+
+# ---- the bandwidth figure (docs/imu_bandwidth.png) -------------------------------------------
+
+STAIRCASE_PERIOD_S = 0.01     # docs/design.md, Motor: the target jumps every 10 ms
+LEVER_ARM_M = 0.030           # assets/params/mount.toml: 30 mm from the axis
+# assumption, shaped after docs/design.md's "tens of rad/s^2 at 100 Hz and its
+# harmonics": after each jump the PI accelerates the rotor and then brakes it;
+# two Gaussian pulses of equal area, 0.25 ms wide, 40 rad/s^2 at the peak.
+PULSE_PEAK_RAD_S2 = 40.0
+PULSE_WIDTH_S = 0.25e-3
+PULSE_TIMES_S = (0.6e-3, 2.2e-3)
+
+
+def staircase_alpha(t_s: np.ndarray) -> np.ndarray:
+    """Angular acceleration of the rotor under the 10 ms staircase (synthetic)."""
+    phase = np.mod(t_s, STAIRCASE_PERIOD_S)
+    alpha = np.zeros_like(t_s)
+    for sign, t0 in zip((1.0, -1.0), PULSE_TIMES_S):
+        for shift in (-STAIRCASE_PERIOD_S, 0.0, STAIRCASE_PERIOD_S):  # pulses wrapping the period
+            alpha += sign * PULSE_PEAK_RAD_S2 * np.exp(-0.5 * ((phase - t0 - shift) / PULSE_WIDTH_S) ** 2)
+    return alpha
+
+
+def bandwidth_figure(path: Path) -> None:
+    plt = _agg()
+    base = imu.load_imu()
+    rate = 10000.0
+    n = int(2.0 * rate)
+    t = np.arange(n) / rate
+    a_true = LEVER_ARM_M * staircase_alpha(t)  # tangential, along sensor x (pitch mount)
+    accel = np.column_stack([a_true, np.zeros(n), np.full(n, imu.STANDARD_GRAVITY_M_S2)])
+    gyro = np.zeros((n, 3))
+    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(13, 8))
+    window = (t >= 1.0) & (t < 1.03)
+    ax_t.plot(t[window] * 1e3, a_true[window], color="0.6", lw=1.0, label="true $r\\,\\alpha(t)$ (10 kHz)")
+    mean_true = a_true[t >= 1.0].mean()
+    settings = [(3, "tab:red"), (9, "tab:orange"), (48, "tab:blue")]
+    rows = []
+    for divisor, color in settings:
+        # Noise and constant errors off, so that what is left is the filter and sampling.
+        p = dataclasses.replace(imu.ideal(base), lowpass_enabled=True, quantization_enabled=True,
+                                odr_hz=1000.0, accel_bandwidth_hz=1000.0 / divisor)
+        s = imu.Max21100(p, np.random.default_rng(0), input_rate_hz=rate).process(t, gyro, accel)
+        keep = s.time_s >= 1.0  # past the filter's start
+        ts, ax = s.time_s[keep], s.accel_m_s2[keep, 0]
+        w = (ts < 1.03)
+        ax_t.step(ts[w] * 1e3, ax[w], where="post", color=color, lw=1.4,
+                  label=f"accel x, bandwidth odr/{divisor} = {1000.0 / divisor:.1f} Hz")
+        ax_t.plot(ts[w] * 1e3, ax[w], "o", color=color, ms=3)
+        spectrum = np.abs(np.fft.rfft(ax)) / ax.size
+        spectrum[1:(ax.size + 1) // 2] *= 2  # one-sided; the Nyquist bin is not doubled
+        freqs = np.fft.rfftfreq(ax.size, 1e-3)
+        rows.append((divisor, color, freqs, spectrum, ax.mean()))
+    ax_t.set_xlabel("time [ms]")
+    ax_t.set_ylabel("specific force along x [m/s$^2$]")
+    ax_t.set_title("IMU 30 mm off the axis, 10 ms staircase: 1 kHz samples phase-locked to the steps")
+    ax_t.grid(True, alpha=0.3)
+    ax_t.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    harmonics = np.arange(0, 501, 100)
+    width = 18
+    for j, (divisor, color, freqs, spectrum, mean) in enumerate(rows):
+        amp = [abs(mean) if h == 0 else spectrum[np.argmin(np.abs(freqs - h))] for h in harmonics]
+        ax_f.bar(harmonics + (j - 1) * width, amp, width=width, color=color,
+                 label=f"odr/{divisor}: aliased offset {mean * 1e3:+.1f} mm/s$^2$ ({mean / imu.accel_scale_m_s2(base):+.0f} counts)")
+    true_spec = np.abs(np.fft.rfft(a_true[t >= 1.0])) / (t >= 1.0).sum()
+    true_spec[1:((t >= 1.0).sum() + 1) // 2] *= 2
+    true_freqs = np.fft.rfftfreq((t >= 1.0).sum(), 1 / rate)
+    true_amp = [abs(mean_true) if h == 0 else true_spec[np.argmin(np.abs(true_freqs - h))] for h in harmonics]
+    ax_f.plot(harmonics, true_amp, "k_", ms=20, mew=2, label="true input (its mean is 0)")
+    ax_f.set_yscale("log")
+    ax_f.set_ylim(1e-5, 1.0)
+    ax_f.set_xlabel("frequency of the 1 kHz samples [Hz] (0 Hz: |mean|, the aliased 1 kHz, 2 kHz... harmonics)")
+    ax_f.set_ylabel("amplitude [m/s$^2$]")
+    ax_f.set_title("What reaches the output: wide bandwidths pass the 100 Hz harmonics and alias those at "
+                   "multiples of the ODR into an offset", fontsize=9)
+    ax_f.grid(True, which="both", alpha=0.3)
+    ax_f.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("MAX21100 accelerometer bandwidth against the 10 ms staircase vibration "
+                 "(2nd-order Butterworth, 2 g range, noise off)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save(fig, path)
+    print(f"wrote {path}")
+    for divisor, _, _, _, mean in rows:
+        print(f"bandwidth odr/{divisor:<2} = {1000.0 / divisor:6.1f} Hz: mean of the samples {mean:+.5f} m/s^2")
+
+
+def main(argv=None) -> int:
+    parser = Parser(prog="python -m twin.allan", description=__doc__.splitlines()[0])
+    parser.add_argument("run", nargs="?", help="run folder (or its mav0/imu0/data.csv)")
+    parser.add_argument("--out", default=None, help="output folder (default RUN/allan)")
+    parser.add_argument("--params", default=None, help="IMU parameter file whose other values the fitted file keeps "
+                                                       "(default assets/params/imu.toml)")
+    parser.add_argument("--no-plot", action="store_true", help="skip allan.png")
+    parser.add_argument("--bandwidth-figure", metavar="PNG", default=None,
+                        help="draw the staircase-vibration bandwidth figure instead (docs/imu_bandwidth.png)")
+    args = parser.parse_args(argv)
+    if args.bandwidth_figure:
+        bandwidth_figure(Path(args.bandwidth_figure))
+        return 0
+    if not args.run:
+        raise InputError("give a run folder (or an imu data.csv), or --bandwidth-figure PNG")
+    return analyse(args)
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

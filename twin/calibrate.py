@@ -1,462 +1,249 @@
-"""Fit the twin's parameters to hardware runs (numerics; the command is tools/calibrate.py).
+"""Fit the twin's motor and IMU parameters to hardware runs; write files twin.run takes back.
 
-Three fits, each from the run that shows its parameter best:
+    python -m twin.calibrate --chirp HW_CHIRP --profile-run HW_REGULAR --static HW_STATIC --out calib/
+    python -m twin.run --profile regular --motor-params calib/motor.toml --imu-params calib/imu.toml
 
-1. **Motor, from an identification run**: the open-loop chirp (``twin.run
-   --profile chirp``) or the closed-loop sweep (``--profile sweep``, the same
-   1-10 Hz band as an angle profile: the device's protocol plays motion
-   profiles only, so on the rig this is the experiment).
-   :func:`twin.identify.fit_second_order` fits G(s) = b0 / (s^2 + a1 s + a0)
-   from the logged command to the velocity (the differentiated encoder on
-   hardware); in closed loop the command is still the plant's input, so the
-   output-error fit holds (on the twin: K within 1 %, g 0.02 %, L 6 % of the
-   true values without friction). A regular or irregular run is refused: its
-   slow waves leave K and g unseparated (fits seen 0.9-1.25x). A DC motor with R, L, K, J and driver
-   gain g has G(s) = (g K / (L J)) / (s^2 + (R / L) s + K^2 / (L J))
-   (assets/simulator/README.md), so with R fixed (datasheet) and J from the
-   model (the hinge's joint-space inertia, plant.hinge_inertia_kg_m2):
+Each input is a run folder (hardware, or any run) and each is optional:
 
-       L = R / a1,   K = sqrt(a0 L J),   g = b0 L J / K.
+    --chirp/--sweep an identification run: the open-loop chirp (twin.run --profile
+                   chirp) or the closed-loop sweep, which is what the rig can play
+                   (python -m twin.capture --profile sweep): driver gain, inductance and
+                   motor constant (R fixed, J from the model; twin/validation/calibrate.py says how)
+    --profile-run  a closed-loop regular/irregular run: Coulomb friction and cogging
+                   from its torque balance, with the motor of --chirp
+                   Both fits' biases are read off --replicas twin repeats of the two
+                   experiments and taken out; their spread gives each fitted value's
+                   uncertainty (+-2 standard deviations, in calibration.md and the
+                   fitted files' comments)
+    --static       a static run: the gyro and accelerometer white-noise densities
+                   (Allan deviation, as python -m twin.allan)
+    --static-poses a run of assets/profiles/static_poses.csv (holds about the hinge and
+                   constant-rate sweeps): the biases, scale factors, misalignment and
+                   g-sensitivity the one-axis rig can see, written as imu.toml's fixed
+                   keys (twin/sensor/imu_calibration.py says which; the others stay at base)
 
-   Three numbers fit three unknowns; R and J cannot be told apart from L, K, g
-   by this experiment (only the ratios enter G), hence fixed.
-2. **Coulomb friction and cogging, from a closed-loop profile run**
-   (:func:`torque_balance`): with the motor of step 1, the logged command
-   and encoder angle give the motor's torque and the rotor's acceleration;
-   what is left of the torque balance is f sgn(w) and the cogging's
-   A sin(N q + phi), a linear least-squares fit (continuous in the data, so a
-   tiny change of the hardware moves it a little, not by a threshold's jump).
-   **Both fits' biases and their uncertainty** (:func:`fit_rig`): the twin
-   repeats the two experiments with the fitted parameters and other encoder
-   noise (REPLICAS times); the replicas' mean fit against the parameters
-   they ran with is each fit's bias, taken out, and their spread gives the
-   reported uncertainty (COVERAGE_K standard deviations).
-3. **IMU noise, from a static run.** The overlapping Allan deviation of each
-   gyro and accelerometer axis (twin.allan.overlapping_adev) and its white-
-   noise line (fit_noise) give the noise densities, as tools/allan.py does;
-   only the white densities are replaced (a short static run does not reach
-   the random-walk slope).
-
-Why not ``mujoco.sysid``. It is in the wheel (mujoco/sysid) but (a) its
-optional dependencies (absl and others, the ``mujoco[sysid]`` extra) are not
-installed here: ``import mujoco.sysid`` leaves an empty namespace; (b) it fits
-MJCF parameters by open-loop rollouts (mujoco.rollout, no Python callbacks),
-while friction only shows in closed loop with the 10 kHz sequence controller
-and the encoder in the loop, which twin.loop runs step by step; (c) the
-motor's part is three numbers of a linear transfer function that
-twin.identify already fits (and checks against eq. 16). The torque balance
-needs no rollout at all, and the replicas run the very loop the twin runs.
+Written to --out: motor.toml, imu.toml (every value of the base files, the
+fitted ones marked "fitted: python -m twin.calibrate ..."), calibration.json
+and calibration.md. Unless --no-check, the twin is then re-run with the base
+and with the fitted files on each input's profile, both compared with the
+hardware run (twin.compare), and calibration.md says by how much every
+comparison figure moved. Numerics: twin/validation/calibrate.py (why mujoco.sysid is not
+used is in its docstring).
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
-import math
+import json
+import shlex
+import sys
+import tempfile
+from pathlib import Path
 
-import numpy as np
 
-from twin import allan, identify, loop, plant, rundata
+from twin.rig import plant
+from twin.sensor import groundtruth, imu, imu_calibration
+from twin.runfolder import rundata
+from twin.validation import calibrate
+from twin.params import default_path
+from twin.cli import atomic_dir, check_out, run_main
 from twin.errors import InputError
 
 
-@dataclasses.dataclass(frozen=True)
-class MotorFit:
-    """The motor parameters mapped from a chirp fit.
-
-    Attributes
-    ----------
-    motor : plant.MotorParams
-        The base parameters with inductance, motor constant and driver gain replaced.
-    model : identify.SecondOrderModel
-        The fitted G(s).
-    inertia_kg_m2 : float
-        J used (from the MuJoCo model).
-    rms_residual_rad_s : float
-        The fit's velocity residual.
-    """
-
-    motor: plant.MotorParams
-    model: identify.SecondOrderModel
-    inertia_kg_m2: float
-    rms_residual_rad_s: float
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise InputError(f"{message} (see --help)")
 
 
-def motor_from_model(g: identify.SecondOrderModel, base: plant.MotorParams, inertia_kg_m2: float) -> plant.MotorParams:
-    """L, K and g of a DC motor with base's R and the given J that has transfer function g.
-
-    Parameters
-    ----------
-    g : identify.SecondOrderModel
-        b0, a1, a0 of G(s), command -> rad/s.
-    base : plant.MotorParams
-        Supplies R and everything not fitted.
-    inertia_kg_m2 : float
-        Total inertia J about the axis.
-
-    Returns
-    -------
-    plant.MotorParams
-    """
-    if not (g.a1 > 0 and g.a0 > 0 and g.b0 > 0):
-        raise InputError(f"the chirp fit is not a stable positive-gain motor (b0 {g.b0:.4g}, a1 {g.a1:.4g}, a0 {g.a0:.4g})")
-    inductance_h = base.resistance_ohm / g.a1
-    k = math.sqrt(g.a0 * inductance_h * inertia_kg_m2)
-    gain = g.b0 * inductance_h * inertia_kg_m2 / k
-    return dataclasses.replace(base, inductance_h=inductance_h, torque_constant_n_m_a=k, driver_gain_v_per_unit=gain)
-
-
-IDENTIFICATION_PROFILES = ("chirp", "sweep")
+def parse_args(argv):
+    p = _Parser(prog="python -m twin.calibrate", description=__doc__.splitlines()[0])
+    p.add_argument("--chirp", "--sweep", dest="chirp", default=None,
+                   help="identification run folder: the open-loop chirp, or the closed-loop sweep the rig can play "
+                        "(--profile sweep); motor constant, inductance, driver gain")
+    p.add_argument("--profile-run", default=None, help="closed-loop regular/irregular run folder (Coulomb friction, cogging)")
+    p.add_argument("--static", default=None, help="static run folder with IMU data (noise densities)")
+    p.add_argument("--static-poses", default=None, help="run folder of assets/profiles/static_poses.csv with IMU data "
+                                                        "(biases, scale factors, misalignment)")
+    p.add_argument("--motor-params", default=None, help="base motor TOML (default assets/params/motor.toml)")
+    p.add_argument("--imu-params", default=None, help="base IMU TOML (default assets/params/imu.toml)")
+    p.add_argument("--mount-params", default=None, help="mount TOML (default assets/params/mount.toml)")
+    p.add_argument("--out", required=True, help="folder to write motor.toml, imu.toml, calibration.json/.md")
+    p.add_argument("--replicas", type=int, default=calibrate.REPLICAS,
+                   help=f"twin repeats per bias round for the motor and friction fits' bias and uncertainty (default {calibrate.REPLICAS})")
+    p.add_argument("--no-check", action="store_true", help="skip re-running the twin to measure the improvement")
+    args = p.parse_args(argv)
+    if not 2 <= args.replicas <= 100:
+        raise InputError(f"--replicas must be 2-100, got {args.replicas}")
+    if not (args.chirp or args.profile_run or args.static or args.static_poses):
+        raise InputError("give at least one of --chirp, --profile-run, --static, --static-poses")
+    return args
 
 
-def identification_kind(run: rundata.RunData) -> str:
-    """'chirp' (open loop) or 'sweep' (closed loop) for a run fit_motor accepts; InputError otherwise."""
-    if run.meta.get("open_loop", run.meta.get("profile") == "chirp"):
-        return "chirp"
-    if run.meta.get("profile") == "sweep":
-        return "sweep"
-    raise InputError(f"{run.path}: the motor fit needs an identification run, the open-loop chirp or the closed-loop sweep "
-                     f"(twin.run / tools/capture.py --profile sweep), got profile {run.meta.get('profile')!r}")
+# The figures of a comparison that calibration should shrink (smaller is closer).
+CHECKED = ("angle_residual_rms_rad", "tracking_rmse_diff_rad", "tracking_maxe_diff_rad", "noise_density_ratio",
+           "gyro_residual_rms_rad_s", "accel_residual_rms_m_s2")
 
 
-def fit_motor(chirp_run: str, base: plant.MotorParams, mount: plant.MountParams) -> MotorFit:
-    """Fit the motor to an identification run folder (twin or hardware): open-loop chirp or closed-loop sweep.
+def _twin_like(hw: rundata.RunData, out: Path, motor_path: Path, imu_path: Path) -> Path:
+    """A twin run of the hardware run's profile, axis, duration and seed with the given files."""
+    from twin import run as twin_run
 
-    Raises
-    ------
-    InputError
-        Not a run, not an identification run, or a fit that is no motor.
-    """
-    run = rundata.read_run(chirp_run)
-    identification_kind(run)
-    result = identify.fit_second_order(identify.load_trace(run.path))
-    inertia = plant.hinge_inertia_kg_m2(plant.build_model(run.axis, base, mount))
-    return MotorFit(motor=motor_from_model(result.model, base, inertia), model=result.model,
-                    inertia_kg_m2=inertia, rms_residual_rad_s=result.rms_residual_rad_s)
+    argv = ["--profile", str(hw.meta.get("profile")), "--axis", hw.axis, "--seed", str(int(hw.meta.get("seed") or 0)),
+            "--out", str(out), "--quiet", "--motor-params", str(motor_path), "--imu-params", str(imu_path)]
+    if hw.meta.get("duration_s"):
+        argv += ["--duration", repr(float(hw.meta["duration_s"]))]
+    if hw.imu is None:
+        argv.append("--no-imu")
+    import contextlib
+    import io
 
-
-# ---- friction and cogging: the torque balance of a closed-loop run ------------
-# A run logs the command mc and the encoder angle at 1 kHz. With the motor of
-# the identification fit the motor's torque follows from them (the dcmotor:
-# L di/dt = g mc - R i - K w, torque K i), and what the rotor's inertia did not
-# take, K i - J alpha, is what friction and cogging took:
-#     K i - J alpha = f sgn(w) - A sin(N q + phi)
-# (MuJoCo's frictionloss opposes the motion; the dcmotor adds A sin(N q + phi)).
-# Linear in f, A cos(phi), A sin(phi): a least-squares fit, continuous in the
-# data, with no simulation in it, no threshold and no clock to align. Every
-# signal and regressor goes through the same zero-phase low-pass, so the
-# balance holds term by term after it.
-# assumption: 20 Hz keeps the waves (below 2 Hz) and the cogging's line (N w =
-# 13 Hz at the regular profile's 0.3 rad/s) while it takes out the 100 Hz
-# staircase and most of the encoder's noise (0.5 mrad rms becomes 0.06 mN m rms
-# of J alpha per sample).
-TORQUE_LOWPASS_HZ = 20.0
-# Samples where the rotor sticks or turns (|w| below this, and 10 ms either
-# side) are left out: there friction is anything within +-f, not f sgn(w).
-# assumption: 0.05 rad/s is 130 encoder counts per second, far above the
-# filtered rate's noise (about 7 mrad/s at 0.5 mrad rms).
-MOVING_RATE_RAD_S = 0.05
-MOVING_GUARD_S = 0.01
-
-
-@dataclasses.dataclass(frozen=True)
-class TorqueBalance:
-    """Friction and cogging read from one run's torque balance.
-
-    Attributes
-    ----------
-    coulomb_friction_n_m : float
-        f.
-    cogging_amplitude_n_m, cogging_phase_rad : float
-        A and phi (phi wrapped to (-pi, pi]).
-    moving_fraction : float
-        The share of samples the fit used.
-    rms_residual_n_m : float
-        What the fit left of the balance (the filtered noise, the staircase).
-    """
-
-    coulomb_friction_n_m: float
-    cogging_amplitude_n_m: float
-    cogging_phase_rad: float
-    moving_fraction: float
-    rms_residual_n_m: float
-
-
-def torque_balance(time_s: np.ndarray, encoder_rad: np.ndarray, command: np.ndarray, motor: plant.MotorParams,
-                   inertia_kg_m2: float) -> TorqueBalance:
-    """Fit f, A and phi to a closed-loop run's logged command and encoder angle (see TORQUE_LOWPASS_HZ).
-
-    motor: K, g, R and L (the identification fit's); its friction and cogging are not used.
-
-    Raises
-    ------
-    InputError
-        Too few rows, uneven sampling, or too little motion to see friction.
-    """
-    from scipy import signal
-
-    ok = np.isfinite(time_s) & np.isfinite(encoder_rad) & np.isfinite(command)
-    t, q_raw, mc = time_s[ok], np.unwrap(encoder_rad[ok]), command[ok]
-    if len(t) < 1000:
-        raise InputError("friction: fewer than 1000 rows with an encoder angle and a command")
-    dt = float(np.median(np.diff(t)))
-    if not np.allclose(np.diff(t), dt, rtol=1e-3, atol=1e-9):
-        raise InputError("friction: the trace's rows are not evenly spaced in time")
-    sos = signal.butter(4, TORQUE_LOWPASS_HZ, fs=1.0 / dt, output="sos")
-
-    def lp(x):
-        return signal.sosfiltfilt(sos, x)
-
-    q, u = lp(q_raw), lp(mc)
-    w = np.gradient(q, dt)
-    alpha = np.gradient(w, dt)
-    r, k, g = motor.resistance_ohm, motor.torque_constant_n_m_a, motor.driver_gain_v_per_unit
-    decay = math.exp(-dt * r / motor.inductance_h)  # the current's first-order lag L / R, exact for held inputs
-    current = signal.lfilter([1.0 - decay], [1.0, -decay], (g * u - k * w) / r)
-    y = k * current - inertia_kg_m2 * alpha
-    n = motor.cogging_poles
-    x = np.column_stack([lp(np.sign(w)), -lp(np.sin(n * q)), -lp(np.cos(n * q))])
-    guard = max(1, int(round(MOVING_GUARD_S / dt)))
-    still = np.convolve((np.abs(w) < MOVING_RATE_RAD_S).astype(float), np.ones(2 * guard + 1), "same") > 0
-    use = ~still
-    use[: 4 * guard] = use[-4 * guard:] = False  # the filters' edges
-    if use.sum() < 500:
-        raise InputError(f"friction: the run moves faster than {MOVING_RATE_RAD_S} rad/s in only {int(use.sum())} "
-                         "rows; a closed-loop wave profile is needed")
-    coef, *_ = np.linalg.lstsq(x[use], y[use], rcond=None)
-    f, a_cos, a_sin = (float(c) for c in coef)
-    resid = y[use] - x[use] @ coef
-    return TorqueBalance(coulomb_friction_n_m=f, cogging_amplitude_n_m=math.hypot(a_cos, a_sin),
-                         cogging_phase_rad=math.atan2(a_sin, a_cos), moving_fraction=float(use.mean()),
-                         rms_residual_n_m=float(np.sqrt(np.mean(resid**2))))
-
-
-def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, motor: plant.MotorParams,
-                   mount: plant.MountParams, encoder_seed: np.random.SeedSequence | None = None) -> dict[str, np.ndarray]:
-    """The twin's run of a named profile as ``python -m twin.run`` logs it at 1 kHz (no IMU).
-
-    encoder_seed: the encoder noise's stream; None for twin.run's own (the
-    first of SeedSequence(seed)'s two), another for the same profile with other noise.
-
-    Returns
-    -------
-    dict
-        time_s, encoder_rad, rate_rad_s, command.
-    """
-    from twin.chirp import chirp_command
-    from twin.controller import SequenceController, load_controller
-    from twin.encoder import Encoder, load_encoder
-    from twin.run import CONTROL_RATE_HZ, build_profile
-
-    prof = build_profile(profile_name, axis, duration_s, seed)
-    controller = load_controller(None, None, command_limit=plant.command_limit(motor))
-    if profile_name == "chirp":  # open loop, as twin.run plays it
-        t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
-        driver = loop.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller.command_limit)
-    else:
-        driver = SequenceController(controller, prof.angle_rad)
-    if encoder_seed is None:
-        encoder_seed, _ = np.random.SeedSequence(seed).spawn(2)
-    # The compiled loop where it builds: the Python loop's trace bit for bit (tests/test_fastloop.py), at half the cost.
-    trace = loop.run_loop(plant.build_model(axis, motor, mount), driver,
-                          Encoder(load_encoder(), np.random.default_rng(encoder_seed)), motor, 10,
-                          initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
-    return {"time_s": trace.time_s, "encoder_rad": trace.column("encoder_rad"),
-            "rate_rad_s": trace.column("rate_rad_s"), "command": trace.column("command")}
-
-
-# ---- the rig's fit, its bias taken out and its uncertainty -----------------------
-# The identification fit is biased by the friction it does not model (seen: with
-# 2 mN m, L 6 % and g 3.5 % low), and the torque balance by the 1 kHz log (the
-# command is logged on the cycles where the PI's gains change, not averaged
-# over the 10 cycles between rows: seen 3.6 % low). Both biases are read off
-# the twin: REPLICAS twin runs of the same two experiments with the fitted
-# parameters, other encoder noise, fitted the same way. Their mean against the
-# parameters they were run with gives each parameter's bias (taken out as a
-# ratio, the phase as a difference); their spread is the fit's scatter on a rig
-# like this one, which sets the reported uncertainty.
-REPLICAS = 8
-# The bias depends on where the twin is run (a friction 20 % low gives the
-# identification fit's bias at that friction): a second round, run at the
-# first round's corrected parameters, reads it where the rig is. Seen: one
-# round left K 1.0 % high, 3 standard deviations.
-BIAS_ROUNDS = 2
-# The reported uncertainty is expanded: COVERAGE_K standard deviations (about 95 %).
-COVERAGE_K = 2.0
-RIG_KEYS = ("inductance_h", "torque_constant_n_m_a", "driver_gain_v_per_unit", "coulomb_friction_n_m",
-            "cogging_amplitude_n_m", "cogging_phase_rad")
-
-
-@dataclasses.dataclass(frozen=True)
-class RigFit:
-    """The motor, friction and cogging fitted to an identification run and a profile run.
-
-    Attributes
-    ----------
-    motor : plant.MotorParams
-        The base parameters with RIG_KEYS replaced (only the motor's three
-        without a profile run).
-    uncertainty : dict
-        Expanded uncertainty (COVERAGE_K standard deviations) of each fitted
-        key, in its own unit.
-    first_pass : dict
-        The fits before their bias was taken out.
-    bias : dict
-        What the replicas showed: fitted / true (a ratio; for the phase, the
-        difference in rad).
-    model : identify.SecondOrderModel or None
-        The identification run's G(s) fit (before the bias correction).
-    inertia_kg_m2 : float
-        J used (from the MuJoCo model).
-    replicas : int
-    """
-
-    motor: plant.MotorParams
-    uncertainty: dict
-    first_pass: dict
-    bias: dict
-    model: identify.SecondOrderModel
-    inertia_kg_m2: float
-    replicas: int
-
-
-def _identification(trace: dict[str, np.ndarray], velocity: str) -> identify.SecondOrderModel:
-    return identify.fit_second_order(identify.trace_from_arrays(
-        trace["time_s"], trace["command"], trace.get("rate_rad_s"), trace.get("encoder_rad"), velocity=velocity)).model
-
-
-def _first_pass(ident: dict[str, np.ndarray] | None, velocity: str, profile: dict[str, np.ndarray] | None,
-                base: plant.MotorParams, inertia_kg_m2: float) -> dict[str, float]:
-    """The RIG_KEYS values one pair of runs gives: G(s) mapped to the motor (the base motor's
-    without an identification run), then the torque balance with that motor."""
-    motor, out = base, {}
-    if ident is not None:
-        motor = motor_from_model(_identification(ident, velocity), base, inertia_kg_m2)
-        out = {k: getattr(motor, k) for k in RIG_KEYS[:3]}
-    if profile is not None:
-        tb = torque_balance(profile["time_s"], profile["encoder_rad"], profile["command"], motor, inertia_kg_m2)
-        out.update(coulomb_friction_n_m=tb.coulomb_friction_n_m, cogging_amplitude_n_m=tb.cogging_amplitude_n_m,
-                   cogging_phase_rad=tb.cogging_phase_rad)
+    with contextlib.redirect_stdout(io.StringIO()):
+        twin_run.main(argv)
     return out
 
 
-def _wrap(angle_rad: float) -> float:
-    return float(math.remainder(angle_rad, 2.0 * math.pi))
+def check_improvement(hw_dir: str, base: tuple[Path, Path], fitted: tuple[Path, Path], work: Path) -> dict:
+    """Compare the hardware run with a base twin run and a fitted one; the change of each figure."""
+    from twin import compare
+
+    hw = rundata.read_run(hw_dir)
+    out = {}
+    for label, (motor_path, imu_path) in (("base", base), ("fitted", fitted)):
+        twin_dir = _twin_like(hw, work / f"{Path(hw_dir).name}_{label}", motor_path, imu_path)
+        _, _, _, result = compare.compare(hw_dir, twin_dir)
+        out[label] = {n: c["value"] for n, c in result["verdict"]["checks"].items()}
+    changes = {}
+    for n in CHECKED:
+        if n in out["base"] and n in out["fitted"]:
+            b, f = out["base"][n], out["fitted"][n]
+            # For the ratio, closeness is the distance from 1.
+            db, df = (b - 1.0, f - 1.0) if n == "noise_density_ratio" else (b, f)
+            changes[n] = {"base": b, "fitted": f, "reduction_pct": 100.0 * (1.0 - df / db) if db > 0 else 0.0}
+    return changes
 
 
-def _debias(first: dict[str, float], fits: list[dict[str, float]], at: plant.MotorParams,
-            replicas: int) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
-    """The first pass with the replicas' bias taken out; the expanded uncertainty; the bias."""
-    fitted, uncertainty, bias = {}, {}, {}
-    for key in first:
-        values = np.array([f[key] for f in fits])
-        if key == "cogging_phase_rad":
-            spread = np.array([_wrap(v - at.cogging_phase_rad) for v in values])
-            bias[key] = float(np.mean(spread))
-            fitted[key] = _wrap(first[key] - bias[key])
-            uncertainty[key] = COVERAGE_K * float(np.std(spread, ddof=1)) * math.sqrt(1.0 + 1.0 / replicas)
-            continue
-        truth = getattr(at, key)
-        bias[key] = float(np.mean(values)) / truth if truth != 0.0 else 1.0
-        fitted[key] = first[key] / bias[key]
-        # The hardware's fit scatters as a replica's does; the bias, a mean of replicas, by 1/sqrt(replicas) of it.
-        uncertainty[key] = COVERAGE_K * float(np.std(values, ddof=1)) / abs(bias[key]) * math.sqrt(1.0 + 1.0 / replicas)
-    if fitted.get("cogging_amplitude_n_m", 0.0) < 0.0:
-        fitted["cogging_amplitude_n_m"] = 0.0
-    return fitted, uncertainty, bias
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    check_out(args.out, "calibration.json")  # before the fits
+    cmd = "python -m twin.calibrate " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    base_motor_path = Path(args.motor_params) if args.motor_params else Path(default_path("motor"))
+    base_imu_path = Path(args.imu_params) if args.imu_params else Path(default_path("imu"))
+    motor = plant.load_motor(base_motor_path)
+    mount = plant.load_mount(args.mount_params)
+    imu_params = imu.load_imu(base_imu_path)
+    summary: dict = {"command": cmd, "base_motor": str(base_motor_path), "base_imu": str(base_imu_path)}
+    notes: dict[str, str] = {}
+    synthetic = any(d and rundata.read_run(d).meta.get("synthetic")
+                    for d in (args.chirp, args.profile_run, args.static, args.static_poses))
+
+    if args.chirp or args.profile_run:
+        what = " and ".join(w for w, d in (("the motor", args.chirp), ("friction and cogging", args.profile_run)) if d)
+        print(f"fitting {what}, then {calibrate.BIAS_ROUNDS} x {args.replicas} twin repeats for the bias and the "
+              "uncertainty ...", file=sys.stderr)
+        rig = calibrate.fit_rig(args.chirp, args.profile_run, motor, mount, args.replicas,
+                                progress=lambda line: print(f"  {line}", file=sys.stderr))
+        motor = rig.motor
+        how = (f"bias from {calibrate.BIAS_ROUNDS} x {rig.replicas} twin repeats taken out; +- {calibrate.COVERAGE_K:g} "
+               "standard deviations of theirs")
+        for k, u in rig.uncertainty.items():
+            source = (f"chirp G(s) fit, R fixed, J {rig.inertia_kg_m2:.6g} kg m^2 from the model" if k in calibrate.RIG_KEYS[:3]
+                      else "the profile run's torque balance")
+            notes[k] = f"fitted: {cmd} ({source}; {how}): {getattr(motor, k):.6g} +- {u:.2g}"
+        summary["rig"] = {"replicas": rig.replicas, "bias_rounds": calibrate.BIAS_ROUNDS, "coverage_k": calibrate.COVERAGE_K,
+                          "inertia_kg_m2": rig.inertia_kg_m2, "resistance_ohm": motor.resistance_ohm,
+                          "fitted": {k: getattr(motor, k) for k in rig.uncertainty}, "uncertainty": rig.uncertainty,
+                          "first_pass": rig.first_pass, "bias": rig.bias}
+        if rig.model is not None:
+            summary["rig"]["model"] = {"b0": rig.model.b0, "a1": rig.model.a1, "a0": rig.model.a0}
+    if args.static:
+        print(f"fitting the IMU noise to {args.static} ...", file=sys.stderr)
+        gyro, accel = calibrate.imu_noise(args.static)
+        imu_params = dataclasses.replace(imu_params, gyro_noise_density_rad_s_rthz=tuple(gyro), accel_noise_density_m_s2_rthz=tuple(accel))
+        summary["imu"] = {"gyro_noise_density_rad_s_rthz": gyro, "accel_noise_density_m_s2_rthz": accel}
+    if args.static_poses:
+        print(f"fitting the IMU's biases, scale factors and misalignment to {args.static_poses} ...", file=sys.stderr)
+        poses = rundata.read_run(args.static_poses)
+        # Gravity's direction in S from the nominal mount's kinematics (the model's hinge frame and gravity).
+        pose_model = plant.build_model(poses.axis, motor, mount)
+        pose_fit = imu_calibration.fit_run(poses, groundtruth.hinge_frame(pose_model), pose_model.opt.gravity, imu_params)
+        imu_params = imu_calibration.apply(pose_fit, imu_params)
+        summary["imu_static_poses"] = {
+            "run": str(args.static_poses), "hinge_axis": pose_fit.hinge_axis, "holds": len(pose_fit.holds),
+            "sweeps": len(pose_fit.sweeps), "accel_residual_rms_m_s2": pose_fit.accel_residual_rms_m_s2,
+            "gyro_residual_rms_rad_s": pose_fit.gyro_residual_rms_rad_s,
+            "estimates": {k: e.as_dict() for k, e in pose_fit.estimates.items()}}
+
+    tag = " from SYNTHETIC fixtures (twin/validation/synthetic.py), not real hardware" if synthetic else ""
+    motor_text = calibrate.motor_toml(motor, {k: notes.get(k, f"copied from {base_motor_path}") for k in notes} | {},
+                                      header=f"Motor parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_motor_path}, where their origin is given.")
+    imu_comments = {k: f"fitted: {cmd} (white-noise line of the Allan deviation)" for k in
+                    (("gyro_noise_density_rad_s_rthz", "accel_noise_density_m_s2_rthz") if args.static else ())}
+    if args.static_poses:
+        for k, e in pose_fit.estimates.items():
+            left = [str(i) for i, seen in enumerate(e.identified) if not seen]
+            imu_comments[k] = (f"fitted by python -m twin.calibrate --static-poses: {cmd} (linear least squares over "
+                               f"{len(pose_fit.holds)} holds and {len(pose_fit.sweeps)} sweeps, twin/sensor/imu_calibration.py)"
+                               + (f"\nentries {', '.join(left)} (0-based) not seen by the one-axis rig: left at base "
+                                  f"({base_imu_path}'s fixed value, else 0, the mean of its per-seed draw)" if left else ""))
+    imu_text = imu.imu_toml(imu_params, header=f"MAX21100 parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_imu_path}.",
+                            comments=imu_comments)
+    summary["synthetic"] = synthetic
+    out = Path(args.out)
+    with atomic_dir(out, "calibration.json") as tmp:
+        (tmp / "motor.toml").write_text(motor_text)
+        (tmp / "imu.toml").write_text(imu_text)
+        plant.load_motor(tmp / "motor.toml")  # what twin.run will read back
+        imu.load_imu(tmp / "imu.toml")
+        if not args.no_check:
+            with tempfile.TemporaryDirectory() as work:
+                summary["improvement"] = {}
+                for d in (args.chirp, args.profile_run, args.static, args.static_poses):
+                    if d:
+                        print(f"re-running the twin on {d}'s profile, base and fitted ...", file=sys.stderr)
+                        summary["improvement"][str(d)] = check_improvement(
+                            d, (base_motor_path, base_imu_path), (tmp / "motor.toml", tmp / "imu.toml"), Path(work))
+        (tmp / "calibration.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "calibration.md").write_text(report(summary))
+    print(report(summary))
+    print(f"wrote {out}/motor.toml, imu.toml, calibration.json, calibration.md")
+    return 0
 
 
-def fit_rig(ident_run: str | None, profile_run: str | None, base: plant.MotorParams, mount: plant.MountParams,
-            replicas: int = REPLICAS, progress=None) -> RigFit:
-    """Fit the motor (identification run) and its friction and cogging (profile run), with uncertainties.
-
-    ident_run: an open-loop chirp or closed-loop sweep run (:func:`fit_motor`),
-    or None to keep the base motor's L, K and g; profile_run: a closed-loop
-    regular or irregular run, or None to fit the motor alone. Each must name
-    its profile, duration and seed in meta.json, so that the twin can repeat
-    it. progress: called with a line per replica.
-
-    Raises
-    ------
-    InputError
-        Runs of the wrong kind, neither run, or replicas < 2.
-    """
-    if replicas < 2:
-        raise InputError(f"the rig fit needs at least 2 replicas for its uncertainty, got {replicas}")
-    if ident_run is None and profile_run is None:
-        raise InputError("the rig fit needs an identification run, a profile run or both")
-    ident, velocity, experiments = None, "auto", []
-    if ident_run is not None:
-        irun = rundata.read_run(ident_run)
-        kind = identification_kind(irun)
-        velocity = "encoder" if identify.load_trace(irun.path).velocity_source == "encoder_rad" else "rate"
-        ident = {k: irun.trace[k] for k in ("time_s", "command", "encoder_rad", "rate_rad_s")}
-        experiments.append((irun.axis, kind, float(irun.meta.get("duration_s") or irun.trace["time_s"][-1]),
-                            int(irun.meta.get("seed") or 0)))
-    prof = None
-    if profile_run is not None:
-        prun, name, p_duration, p_seed = _profile_run(profile_run, "friction")
-        prof = {k: prun.trace[k] for k in ("time_s", "encoder_rad", "command")}
-        experiments.append((prun.axis, name, p_duration, p_seed))
-    axis = experiments[0][0]
-    inertia = plant.hinge_inertia_kg_m2(plant.build_model(axis, base, mount))
-    first = _first_pass(ident, velocity, prof, base, inertia)
-    fitted = dict(first)
-    for round_ in range(BIAS_ROUNDS):
-        # The twin with the parameters found so far, run `replicas` times with other encoder noise.
-        at = dataclasses.replace(base, **fitted)
-        fits = []
-        for r in range(replicas):
-            streams = np.random.SeedSequence([experiments[0][3], 7919, round_, r]).spawn(2)  # 7919: apart from twin.run's
-            sims = [simulate_trace(a, n, d, s, at, mount, stream) for (a, n, d, s), stream in zip(experiments, streams)]
-            sim_ident = sims[0] if ident is not None else None
-            sim_prof = sims[-1] if prof is not None else None
-            fits.append(_first_pass(sim_ident, velocity, sim_prof, base, inertia))
-            if progress:
-                progress(f"bias round {round_ + 1}/{BIAS_ROUNDS}, replica {r + 1}/{replicas}")
-        fitted, uncertainty, bias = _debias(first, fits, at, replicas)
-    model = _identification(ident, velocity) if ident is not None else None
-    return RigFit(motor=dataclasses.replace(base, **fitted), uncertainty=uncertainty, first_pass=first, bias=bias,
-                  model=model, inertia_kg_m2=inertia, replicas=replicas)
-
-
-def _profile_run(path: str, what: str) -> tuple[rundata.RunData, str, float, int]:
-    """A closed-loop regular/irregular run with its profile name, duration and seed (as twin.run re-makes it)."""
-    run = rundata.read_run(path)
-    name = run.meta.get("profile")
-    if run.meta.get("open_loop") or name not in ("regular", "irregular"):
-        raise InputError(f"{path}: {what} needs a closed-loop regular or irregular run, got profile {name!r}")
-    return run, name, float(run.meta.get("duration_s") or run.trace["time_s"][-1]), int(run.meta.get("seed") or 0)
-
-
-def imu_noise(static_run: str) -> tuple[list[float], list[float]]:
-    """White-noise densities of the gyro and accel axes of a static run, from their Allan deviations.
-
-    Returns
-    -------
-    gyro_rad_s_rthz, accel_m_s2_rthz : list of 3 floats
-
-    Raises
-    ------
-    InputError
-        No IMU data, or a run that moves.
-    """
-    run = rundata.read_run(static_run)
-    if run.imu is None or len(run.imu.time_s) < 100:
-        raise InputError(f"{static_run}: no IMU data (mav0/imu0/data.csv) to fit the noise on")
-    if run.meta.get("profile") not in (None, "static"):
-        raise InputError(f"{static_run}: the IMU noise needs a static run, got profile {run.meta.get('profile')!r}")
-    x = np.column_stack([run.imu.gyro_rad_s, run.imu.accel_m_s2])
-    rate_hz = float(1.0 / np.median(np.diff(run.imu.time_s)))
-    ad = allan.overlapping_adev(x, rate_hz)
-    dens = [allan.fit_noise(ad, c).white_density for c in range(6)]
-    return dens[:3], dens[3:]
-
-
-def motor_toml(motor: plant.MotorParams, notes: dict[str, str], header: str) -> str:
-    """A motor.toml-format file (one [motor] table, every key) with a comment per key."""
-    lines = [f"# {h}" for h in header.splitlines()] + ["", "[motor]"]
-    for f in dataclasses.fields(motor):
-        v = getattr(motor, f.name)
-        lines.append(f"# {notes.get(f.name, 'copied from the base motor file (its origin is given there)')}")
-        lines.append(f"{f.name} = {v!r}")
+def report(summary: dict) -> str:
+    """calibration.md: the fitted values and the comparison figures before and after."""
+    lines = ["# Calibration", "", f"`{summary['command']}`", ""]
+    if summary["synthetic"]:
+        lines += ["**SYNTHETIC**: fitted to SYNTHETIC runs (made from twin runs, or captured from the virtual device), not to real hardware.", ""]
+    if "rig" in summary:
+        r = summary["rig"]
+        lines += [f"- motor and friction, value +- {r['coverage_k']:g} standard deviations of {r['replicas']} twin repeats "
+                  f"(after {r['bias_rounds']} rounds of taking their bias out):"]
+        if "model" in r:
+            m = r["model"]
+            lines.append(f"  - identification fit G(s): b0 {m['b0']:.6g}, a1 {m['a1']:.6g}, a0 {m['a0']:.6g} "
+                         f"(R {r['resistance_ohm']:g} ohm fixed, J {r['inertia_kg_m2']:.6g} kg m^2)")
+        for k, v in r["fitted"].items():
+            lines.append(f"  - {k}: {v:.6g} +- {r['uncertainty'][k]:.2g} (first pass {r['first_pass'][k]:.6g})")
+    if "imu" in summary:
+        i = summary["imu"]
+        lines += ["- gyro noise density [rad/s/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["gyro_noise_density_rad_s_rthz"]),
+                  "- accel noise density [m/s^2/sqrt(Hz)]: " + ", ".join(f"{v:.4g}" for v in i["accel_noise_density_m_s2_rthz"])]
+    if "imu_static_poses" in summary:
+        sp = summary["imu_static_poses"]
+        lines += [f"- static poses ({sp['holds']} holds, {sp['sweeps']} sweeps; hinge on the sensor's {sp['hinge_axis']}; "
+                  f"residual rms accel {sp['accel_residual_rms_m_s2']:.3g} m/s^2, gyro {sp['gyro_residual_rms_rad_s']:.3g} rad/s), "
+                  "value +- standard error, 'base' where the rig cannot see it:"]
+        for k, e in sp["estimates"].items():
+            cells = [(f"{v:.6g} +- {se:.2g}" if se is not None else f"{v:.6g}") if seen else f"{v:.6g} (base)"
+                     for v, se, seen in zip(e["value"], e["std_error"], e["identified"])]
+            lines.append(f"  - {k}: " + ", ".join(cells))
+    for run, changes in (summary.get("improvement") or {}).items():
+        lines += ["", f"## Comparison with `{run}`: twin with base vs fitted files", "",
+                  "| figure | base | fitted | closer by |", "|---|---|---|---|"]
+        lines += [f"| {n} | {c['base']:.4g} | {c['fitted']:.4g} | {c['reduction_pct']:.1f} % |" for n, c in changes.items()]
     return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

@@ -5,7 +5,7 @@
     python -m twin.compare RUN_A RUN_B --tolerances my_compare.toml
 
 Puts the first run (A) on the second's (B) clock, by the runs' time bases
-(twin/runs.py): two runs on the controller's cycle clock (twin runs, captures)
+(twin/runfolder/runs.py): two runs on the controller's cycle clock (twin runs, captures)
 share it, offset 0 and drift 0 ("shared cycle clock"); otherwise the time
 offset comes from the cross-correlation of the rotor angles (sub-sample) and
 the clock drift from the offsets in windows ("signal cross-correlation"),
@@ -24,7 +24,7 @@ clock vs host, tick-counter jumps repaired). Then writes to --out:
 
 Any two run folders work, twin or hardware (a hardware run's tracking error
 is its encoder angle minus the reference). The numerics are
-twin/alignment.py and twin/comparison.py; the tolerances
+twin/validation/alignment.py and twin/validation/comparison.py; the tolerances
 assets/params/compare.toml.
 """
 
@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import alignment, comparison, rundata, runs
+from twin.runfolder import rundata, runs
+from twin.validation import alignment, comparison
 from twin import view as viewer
 from twin.cli import Parser, atomic_dir, check_out
 from twin.errors import InputError
@@ -71,13 +72,13 @@ def compare(run_a: str | Path, run_b: str | Path, tolerances: str | Path | None 
             align: str = "auto") -> tuple[rundata.RunData, rundata.RunData, alignment.Alignment, dict]:
     """Read, check, align and compare two run folders (no files written).
 
-    align: 'auto' (by the time bases, twin/comparison.py's alignment_method), 'signal' or 'cycle'.
+    align: 'auto' (by the time bases, twin/validation/comparison.py's alignment_method), 'signal' or 'cycle'.
 
     Returns
     -------
     (RunData, RunData, Alignment, dict)
         Both runs, A's alignment on B, and the figures of
-        :func:`twin.comparison.compare_runs`.
+        :func:`twin.validation.comparison.compare_runs`.
 
     Raises
     ------
@@ -111,7 +112,7 @@ def compare(run_a: str | Path, run_b: str | Path, tolerances: str | Path | None 
 
 
 def _figures(out: Path, a: rundata.RunData, b: rundata.RunData, al: alignment.Alignment, result: dict) -> list[str]:
-    from twin import plots  # matplotlib only here
+    from twin.viewing import plots  # matplotlib only here
 
     src = result["tracking_error_source"].split()[0]
     names = []
@@ -177,7 +178,7 @@ def report_md(result: dict, figures: list[str]) -> str:
              f"- A: `{ra['path']}`", f"- B: `{rb['path']}`", f"- axis {result['axis']}, profile {result['profile']}", ""]
     if ra["synthetic"] or rb["synthetic"]:
         lines += ["**SYNTHETIC data**: at least one run is a synthetic fixture made from a twin run "
-                  "(twin/synthetic.py), not a real hardware log.", ""]
+                  "(twin/validation/synthetic.py), not a real hardware log.", ""]
     v = result["verdict"]
     lines += [f"## Verdict: {'PASS' if v['passed'] else 'FAIL'}", "", "| check | value | limit | |", "|---|---|---|---|"]
     lines += [f"| {n} | {_f(c['value'])} | {_f(c['limit'])} | {'pass' if c['passed'] else '**fail**'} |" for n, c in v["checks"].items()]
@@ -189,7 +190,7 @@ def report_md(result: dict, figures: list[str]) -> str:
               f"- overlap: {al['overlap_s']:.3f} s"] + ([f"- note: {al['note']}"] if al["note"] else [])
     if al.get("method", alignment.METHOD_SIGNAL) == alignment.METHOD_SIGNAL:
         lines.append("- the signal cross-correlation is unbiased only against a twin of the same physics: "
-                     "calibrate first (tools/calibrate.py), then compare again with the calibrated twin")
+                     "calibrate first (python -m twin.calibrate), then compare again with the calibrated twin")
     lines += [""] + _physics_lines(result)
     lines += ["## Tracking (Table III form)", "", f"error = {result['tracking_error_source']}", "",
               "| run | MAE [rad] | MAXE [rad] | RMSE [rad] |", "|---|---|---|---|"]

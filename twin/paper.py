@@ -21,7 +21,6 @@ import io
 import json
 import os
 import re
-import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,20 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import csvio, metrics, tuning
+from twin.rig import metrics, tuning
+from twin.csvread import read_columns
+from twin.runfolder import csvio
 from twin.cli import Parser, atomic_file, run_main
-from twin.encoder import load_encoder
+from twin.rig.encoder import load_encoder
 from twin.errors import InputError
 from twin.params import default_path
+from twin.validation.table3 import PAPER_TABLE_III, PROFILES
 
-# Table III of the paper: hardware, ensemble average of 50 runs, rad.
-PAPER_TABLE_III = {
-    ("regular", "pitch"): {"mae_rad": 0.0036, "maxe_rad": 0.0110, "rmse_rad": 0.0042},
-    ("regular", "roll"): {"mae_rad": 0.0029, "maxe_rad": 0.0091, "rmse_rad": 0.0034},
-    ("irregular", "pitch"): {"mae_rad": 0.0038, "maxe_rad": 0.0112, "rmse_rad": 0.0044},
-    ("irregular", "roll"): {"mae_rad": 0.0037, "maxe_rad": 0.0118, "rmse_rad": 0.0043},
-}
-PROFILES = [("regular", "pitch"), ("regular", "roll"), ("irregular", "pitch"), ("irregular", "roll")]
 PAPER_BANDWIDTH_HZ = 100.0  # section V: "The bandwidth is around 100 Hz" (Fig. 9)
 
 
@@ -56,7 +50,7 @@ def _one_run(args: tuple[str, list[str]]) -> str:
 
 
 def _trace(folder: Path) -> dict[str, np.ndarray]:
-    return csvio.read_columns(folder / "trace.csv", ("time_s", "reference_rad", "angle_rad"))
+    return read_columns(folder / "trace.csv", ("time_s", "reference_rad", "angle_rad"))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         args.encoder_noise_rad = load_encoder().noise_rms_rad
     if not (args.encoder_noise_rad >= 0 and np.isfinite(args.encoder_noise_rad)):
         raise InputError(f"--encoder-noise-rad must be a non-negative number, got {args.encoder_noise_rad}")
-    from twin import plots, profile
+    from twin.sea import profile
+    from twin.viewing import plots
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         both = {axis: profile.model_profile(axis, wave, 20.0, 0) for axis in ("pitch", "roll")}
         save(plots.ship_motion_figure(both, wave), name)
     # Figs. 8 and 9: the gain table.
-    from twin.controller import load_schedule
+    from twin.rig.controller import load_schedule
 
     table = tuning.design_table(load_schedule())
     save(plots.gain_table_figure(table), "fig8_gains.png")
@@ -118,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"  {k}/{len(jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
 
     # Fig. 7: identification of the twin's chirp.
-    from twin import identify
+    from twin.validation import identify
 
     fit = identify.fit_second_order(identify.load_trace(runs_dir / "chirp_pitch" / "trace.csv"))
     cmp7 = identify.compare(fit.model)
@@ -141,8 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     save(plots.tracking_figure(panels["irregular"], "Tracking, irregular wave inputs (paper Fig. 11; twin ensemble average)"), "fig11_tracking_irregular.png")
 
     # Fig. 12: the IMU outputs.
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-    from plot_imu import load_imu_run
+    from twin.plot_imu import load_imu_run
 
     save(plots.imu_figure([load_imu_run(str(runs_dir / f"{w}_{a}_imu")) for w, a in PROFILES], "MAX21100 outputs (paper Fig. 12; twin)"), "fig12_imu.png")
 

@@ -1,156 +1,139 @@
-"""Robustness of the closed loop to the rig's disturbances: friction, cogging, encoder noise and INL.
+"""`python -m twin.robustness`: map tracking over friction x cogging x encoder noise (twin/validation/robustness.py).
 
-The paper's rig followed its four profiles within MAXE < 0.012 rad with
-whatever friction, cogging and encoder noise its GBM5108 and AS5048A have
-(Table III). This module maps the twin's MAXE, MAE, RMSE and schedule slip
-over a grid of those disturbances, for the four paper profiles and the
-irregular profile's seeds (both axes): the yardstick every fidelity decision
-is judged by (docs/fidelity.md). Numerics only: each case is one closed-loop
-run (compiled loop, no IMU, no files); twin/robustness_cli.py is the command.
+    python -m twin.robustness --out runs/robustness            # the full grid, about 5 min on 2 cores
+    python -m twin.robustness --quick --out runs/robustness    # the corners only, about 1 min
+    python -m twin.robustness --friction-mnm 0 5 --motor-params calib/motor.toml --out runs/x
 
-A case's errors are the true rotor angle against the profile on the clock,
-as in twin.run, so a schedule that slips shows up in MAXE as well.
+Writes OUT/results.csv (one row per profile and disturbance), OUT/README.md
+(the worst over profiles and cogging phases per disturbance, and how many
+cases still hold MAXE < 0.012 rad and slip < 20 ms) and OUT/robustness.png
+(those worst MAXE as maps over friction and cogging, one per encoder noise).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
-from concurrent.futures import ProcessPoolExecutor
-from typing import Callable, Iterable
+import csv
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
-from twin import loop, metrics, plant
-from twin.controller import ControllerParams, SequenceController, load_controller
-from twin.encoder import Encoder, EncoderParams, load_encoder
+from twin.rig import plant
+from twin.validation import robustness
+from twin.cli import Parser, atomic_file, run_main
+from twin.rig.controller import load_controller
+from twin.rig.encoder import load_encoder
+from twin.errors import InputError
 
-# The paper's bound (section VI, Table III: "MAXE ... less than 0.012 radians in all motion profiles").
-PAPER_MAXE_RAD = 0.012
-# The issue's acceptance for a rig that still follows: slip under 20 ms (two table steps).
-SLIP_LIMIT_S = 0.020
-CONTROL_RATE_HZ = 10000  # section V
-
-
-@dataclasses.dataclass(frozen=True)
-class Disturbance:
-    """What the ideal plant lacks: dry friction, cogging (amplitude, phase), encoder noise and INL."""
-
-    friction_n_m: float = 0.0
-    cogging_n_m: float = 0.0
-    cogging_phase_rad: float = 0.0
-    encoder_noise_rad: float = 0.0
-    inl_rad: float = 0.0
+# The grid (issue 15's acceptance: friction and cogging up to 3 mN m at any phase, noise up to 0.5 mrad).
+FULL = {"friction_mnm": (0.0, 1.0, 2.0, 3.0), "cogging_mnm": (0.0, 1.5, 3.0), "phase_rad": (0.0, np.pi / 2),
+        "noise_mrad": (0.0, 0.25, 0.5)}
+QUICK = {"friction_mnm": (0.0, 3.0), "cogging_mnm": (0.0, 3.0), "phase_rad": (0.0, np.pi / 2), "noise_mrad": (0.0, 0.5)}
+OWN_FILES = ("results.csv", "README.md", "robustness.png")
 
 
-@dataclasses.dataclass(frozen=True)
-class Case:
-    """One profile: axis, wave ('regular' or 'irregular') and seed (the irregular phases, the encoder's noise)."""
-
-    axis: str
-    wave: str
-    seed: int = 0
-
-
-def paper_cases(irregular_seeds: Iterable[int] = range(10)) -> list[Case]:
-    """The paper's four profiles (seed 0) and the irregular profile's other seeds, pitch and roll."""
-    cases = [Case(axis, "regular") for axis in plant.AXES]
-    cases += [Case(axis, "irregular", s) for axis in plant.AXES for s in irregular_seeds]
-    return cases
-
-
-def grid(friction_n_m: Iterable[float], cogging_n_m: Iterable[float], cogging_phase_rad: Iterable[float],
-         encoder_noise_rad: Iterable[float], inl_rad: Iterable[float] = (0.0,)) -> list[Disturbance]:
-    """Every combination; a cogging of 0 is taken once, not once per phase."""
-    out = []
-    phases = tuple(cogging_phase_rad)
-    for f, c, n, i in itertools.product(friction_n_m, cogging_n_m, encoder_noise_rad, inl_rad):
-        for ph in (phases if c > 0 else phases[:1]):
-            out.append(Disturbance(f, c, ph, n, i))
-    return out
+def parse_args(argv):
+    p = Parser(prog="python -m twin.robustness", description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="folder for results.csv, README.md and robustness.png")
+    p.add_argument("--quick", action="store_true", help="the grid's corners only")
+    p.add_argument("--friction-mnm", type=float, nargs="+", help="Coulomb friction levels [mN m]")
+    p.add_argument("--cogging-mnm", type=float, nargs="+", help="cogging amplitudes [mN m]")
+    p.add_argument("--cogging-phase-rad", type=float, nargs="+", help="cogging phases [rad] (default 0 and pi/2)")
+    p.add_argument("--noise-mrad", type=float, nargs="+", help="encoder noise levels, rms [mrad]")
+    p.add_argument("--inl-mrad", type=float, nargs="+", default=[0.0], help="encoder INL amplitudes [mrad] (default 0)")
+    p.add_argument("--seeds", type=int, default=10, help="irregular seeds 0..N-1 per axis (default 10)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: one per core)")
+    p.add_argument("--motor-params", default=None, help="motor TOML the disturbances are added to")
+    p.add_argument("--encoder-params", default=None, help="encoder TOML")
+    p.add_argument("--controller-params", default=None, help="controller TOML")
+    p.add_argument("--gains", default=None, help="gain table TOML")
+    p.add_argument("--title", default=None, help="a line for the README and the figure (what was studied)")
+    return p.parse_args(argv)
 
 
-def disturbed(motor: plant.MotorParams, encoder: EncoderParams, d: Disturbance) -> tuple[plant.MotorParams, EncoderParams]:
-    """The motor and encoder with d added to what they already have (friction and cogging replace, as on a rig)."""
-    motor = dataclasses.replace(motor, coulomb_friction_n_m=d.friction_n_m, cogging_amplitude_n_m=d.cogging_n_m,
-                                cogging_phase_rad=d.cogging_phase_rad)
-    encoder = dataclasses.replace(encoder, noise_rms_rad=d.encoder_noise_rad, inl_amplitude_rad=d.inl_rad)
-    return motor, encoder
+def check_out(out: Path) -> None:
+    """Refuse a file, or a folder holding anything but this command's own outputs."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file")
+    if out.is_dir() and any(p.name not in OWN_FILES and not p.name.startswith(".") for p in out.iterdir()):
+        raise InputError(f"--out {out}: holds other files; choose a new folder")
 
 
-def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
-                encoder: EncoderParams | None = None, controller: ControllerParams | None = None,
-                encoder_seed: int | None = None) -> tuple[loop.Trace, np.ndarray]:
-    """One closed-loop run of case under d: the loop's trace and the reference at every control cycle.
+def _progress(t0: float):
+    """Runs done on stderr: one updating line on a terminal, else a line per 10 %."""
+    tty, last = sys.stderr.isatty(), [-1]
 
-    encoder_seed: the run seed whose encoder stream to use (default case.seed, as twin.run does).
-    """
-    from twin.run import build_profile  # the profile registry lives with the command for now
+    def show(done: int, total: int) -> None:
+        tenth = 10 * done // total
+        if tty or tenth > last[0]:
+            last[0] = tenth
+            end = "" if tty else "\n"
+            print(f"{chr(13) if tty else ''}robustness: {done}/{total} runs ({time.perf_counter() - t0:.0f} s)", end=end, file=sys.stderr, flush=True)
 
-    motor, enc_params = disturbed(motor or plant.load_motor(), encoder or load_encoder(), d)
-    controller = controller or load_controller(command_limit=plant.command_limit(motor))
-    prof = build_profile(case.wave, case.axis, None, case.seed)
-    model = plant.build_model(case.axis, motor, mount or plant.load_mount())
-    # The encoder's stream of twin.run for this seed (twin/run.py spawns the same two).
-    stream, _ = np.random.SeedSequence(case.seed if encoder_seed is None else encoder_seed).spawn(2)
-    trace = loop.run_loop(model, SequenceController(controller, prof.angle_rad), Encoder(enc_params, np.random.default_rng(stream)),
-                          motor, trace_every=100, initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
-    return trace, np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
+    return show
 
 
-def track(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
-          encoder: EncoderParams | None = None, controller: ControllerParams | None = None) -> dict:
-    """One closed-loop run of case under d: Table III metrics, slip and whether it finished."""
-    trace, reference = closed_loop(case, d, motor, mount, encoder, controller)
-    m = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - reference)
-    return {**m, "slip_s": trace.slip_cycles / CONTROL_RATE_HZ, "finished": bool(trace.finished)}
+def report(rows: list[dict], worst: list[dict], title: str, command: str) -> str:
+    held = sum(robustness.holds(r) for r in rows)
+    lines = [f"# Robustness: {title}", "", f"`{command}`", "",
+             f"{held} of {len(rows)} runs hold MAXE < {robustness.PAPER_MAXE_RAD} rad and slip < "
+             f"{robustness.SLIP_LIMIT_S * 1e3:.0f} ms (the paper's four profiles and the irregular seeds, pitch and roll; "
+             "errors of the true angle against the profile on the clock).", "",
+             "Per disturbance, the worst over profiles and cogging phases:", "",
+             "| friction [mN m] | cogging [mN m] | encoder noise [mrad] | INL [mrad] | held | worst MAXE [rad] | worst case | worst MAE [rad] | worst slip [ms] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for w in worst:
+        lines.append(f"| {w['friction_n_m'] * 1e3:g} | {w['cogging_n_m'] * 1e3:g} | {w['encoder_noise_rad'] * 1e3:g} | "
+                     f"{w['inl_rad'] * 1e3:g} | {w['held']}/{w['cases']} | {w['maxe_rad']:.4f} | {w['worst_case']} | "
+                     f"{w['mae_rad']:.4f} | {w['slip_s'] * 1e3:.0f} |")
+    return "\n".join(lines) + "\n"
 
 
-def _one(job):
-    case, d, kwargs = job
-    return track(case, d, **kwargs)
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    base = QUICK if a.quick else FULL
+    levels = {"friction_mnm": a.friction_mnm or base["friction_mnm"], "cogging_mnm": a.cogging_mnm or base["cogging_mnm"],
+              "phase_rad": a.cogging_phase_rad or base["phase_rad"], "noise_mrad": a.noise_mrad or base["noise_mrad"]}
+    for name, values in {**levels, "inl_mrad": a.inl_mrad}.items():
+        if any(not np.isfinite(v) or (v < 0 and name != "phase_rad") for v in values):
+            raise InputError(f"--{name.replace('_', '-')}: levels must be finite and not negative, got {values}")
+    if a.seeds < 0 or a.workers < 1:
+        raise InputError("--seeds must be at least 0 and --workers at least 1")
+    out = Path(a.out)
+    check_out(out)
+    motor = plant.load_motor(a.motor_params)
+    params = {"motor": motor, "encoder": load_encoder(a.encoder_params),
+              "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))}
+    disturbances = robustness.grid([f * 1e-3 for f in levels["friction_mnm"]], [c * 1e-3 for c in levels["cogging_mnm"]],
+                                   levels["phase_rad"], [n * 1e-3 for n in levels["noise_mrad"]], [i * 1e-3 for i in a.inl_mrad])
+    cases = robustness.paper_cases(range(a.seeds))
+    print(f"{len(cases)} profiles x {len(disturbances)} disturbances = {len(cases) * len(disturbances)} runs on {a.workers} worker(s)")
+    t0 = time.perf_counter()
+    rows = robustness.study(cases, disturbances, a.workers, _progress(t0), **params)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    worst = robustness.worst_by_disturbance(rows)
+    title = a.title or "the shipped parameters"
+    command = "python -m twin.robustness " + shlex.join(argv if argv is not None else sys.argv[1:])
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_file(out / "results.csv") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(rows[0].keys())
+        w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows)
+    with atomic_file(out / "README.md") as f:
+        f.write(report(rows, worst, title, command))
+    from twin.viewing import plots
+
+    plots.save(plots.robustness_figure(worst, title), out / "robustness.png")
+    held = sum(robustness.holds(r) for r in rows)
+    print(f"wrote {out}/README.md, results.csv, robustness.png: {held}/{len(rows)} runs hold "
+          f"(worst MAXE {max(r['maxe_rad'] for r in rows):.4f} rad, worst slip {max(r['slip_s'] for r in rows) * 1e3:.0f} ms; "
+          f"{time.perf_counter() - t0:.0f} s)")
+    return 0
 
 
-def study(cases: list[Case], disturbances: list[Disturbance], workers: int = 1,
-          progress: Callable[[int, int], None] | None = None, **params) -> list[dict]:
-    """Every case under every disturbance: one record each (the case, the disturbance, the metrics), in grid order.
-
-    params: motor, mount, encoder, controller (the base the disturbances are added to).
-    """
-    jobs = [(c, d, params) for d in disturbances for c in cases]
-    rows = []
-    if workers <= 1:
-        results = map(_one, jobs)
-    else:
-        pool = ProcessPoolExecutor(max_workers=workers)
-        results = pool.map(_one, jobs, chunksize=4)
-    try:
-        for k, ((c, d, _), r) in enumerate(zip(jobs, results), 1):
-            rows.append({**dataclasses.asdict(c), **dataclasses.asdict(d), **r})
-            if progress is not None:
-                progress(k, len(jobs))
-    finally:
-        if workers > 1:
-            pool.shutdown(cancel_futures=True)
-    return rows
-
-
-def holds(row: dict) -> bool:
-    """The rig still follows: MAXE under the paper's bound, slip under two steps, and finished."""
-    return row["maxe_rad"] < PAPER_MAXE_RAD and row["slip_s"] < SLIP_LIMIT_S and row["finished"]
-
-
-def worst_by_disturbance(rows: list[dict]) -> list[dict]:
-    """Per (friction, cogging, noise, INL), the worst over profiles and cogging phases."""
-    keys = ("friction_n_m", "cogging_n_m", "encoder_noise_rad", "inl_rad")
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
-    out = []
-    for key, rs in groups.items():
-        worst = max(rs, key=lambda r: r["maxe_rad"])
-        out.append({**dict(zip(keys, key)), "cases": len(rs), "held": sum(holds(r) for r in rs),
-                    "maxe_rad": worst["maxe_rad"], "worst_case": f"{worst['axis']} {worst['wave']} s{worst['seed']}",
-                    "mae_rad": max(r["mae_rad"] for r in rs), "rmse_rad": max(r["rmse_rad"] for r in rs),
-                    "slip_s": max(r["slip_s"] for r in rs)})
-    return out
+if __name__ == "__main__":
+    raise SystemExit(run_main(main))

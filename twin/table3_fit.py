@@ -3,11 +3,11 @@
     python -m twin.table3_fit --out runs/table3_fit                 # 0-3 mN m in 0.25 mN m steps, about 4 min on 2 cores
     python -m twin.table3_fit --friction-mnm 1 1.5 2 --repeats 50 --out runs/t
 
-The rig's cogging and encoder noise are twin/table3.py's assumptions, every
+The rig's cogging and encoder noise are twin/validation/table3.py's assumptions, every
 other parameter the shipped one (assets/params). Writes
 OUT/README.md (the scan, and Table III with the fitted pitch rows and the
 predicted roll rows beside the paper's) and OUT/table3_fit.json. Numerics:
-twin/table3.py.
+twin/validation/table3.py.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import table3
+from twin.validation import table3
 from twin.cli import Parser, atomic_file, run_main
 from twin.errors import InputError
-from twin.paper import PAPER_TABLE_III, PROFILES
+from twin.validation.table3 import PAPER_TABLE_III, PROFILES
 
 OWN_FILES = ("README.md", "table3_fit.json")
 
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
               f"`python -m twin.table3_fit --out {a.out} --repeats {a.repeats}` ({wall:.0f} s). Fitted on the pitch rows only "
               f"(least squares of log(twin / paper) over MAE, MAXE, RMSE): {result['friction_n_m'] * 1e3:.2f} mN m. "
               f"Ensemble average of {a.repeats} runs per profile; cogging {table3.COGGING_N_M * 1e3:g} mN m and encoder noise "
-              f"{table3.ENCODER_NOISE_RAD * 1e3:g} mrad rms (assumptions, twin/table3.py), every other parameter as shipped.", "",
+              f"{table3.ENCODER_NOISE_RAD * 1e3:g} mrad rms (assumptions, twin/validation/table3.py), every other parameter as shipped.", "",
               "\n".join(lines), "", "## The scan", "", "\n".join(scan)]
     with atomic_file(out / "README.md") as f:
         f.write("\n".join(readme) + "\n")

@@ -11,7 +11,7 @@ elsewhere). A hardware run's missing signals leave their views empty.
 
 This module also gives every recording command its viewer options
 (:func:`add_viewer_args`, :func:`start_recorder`): ``twin.run`` uses them.
-It imports neither rerun nor twin.viz until a recording is asked for, so a
+It imports neither rerun nor twin.viewing.viz until a recording is asked for, so a
 command run without those options never loads rerun.
 """
 
@@ -108,11 +108,11 @@ def record(run_dirs: Sequence[str | Path], args: argparse.Namespace, labels: Seq
     InputError
         A folder that is not a run, runs of different axes, bad labels.
     """
-    from twin import rundata
+    from twin.runfolder import rundata
 
     runs = [rundata.read_run(d) for d in run_dirs]
     rundata.check_same_axis(runs)
-    from twin import viz  # only here: rerun loads with it
+    from twin.viewing import viz  # only here: rerun loads with it
 
     labels = viz.check_labels(labels, len(runs)) if labels else viz.default_labels(runs)
     counts = None
@@ -193,7 +193,7 @@ def start_recorder(args: argparse.Namespace) -> Recorder | None:
 
 def _helper_main() -> int:
     """The helper process of :class:`Recorder`: load rerun, then record the job read from stdin."""
-    from twin import viz  # noqa: F401  (the point: rerun loads now, while the parent simulates)
+    from twin.viewing import viz  # noqa: F401  (the point: rerun loads now, while the parent simulates)
 
     line = sys.stdin.readline()
     if not line.strip():

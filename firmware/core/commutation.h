@@ -13,7 +13,7 @@
  * the torque-producing direction. Phase k = 0, 1, 2 (L6234 IN1..IN3) gets
  * duty_k = 0.5 + 0.5 * u * cos(theta_e + 90 deg - k * 120 deg).
  * The scale from u to torque on this firmware is to be identified on the rig
- * (python -m twin.run --profile chirp on the twin, tools/identify.py on a
+ * (python -m twin.run --profile chirp on the twin, python -m twin.identify on a
  * hardware run): the paper's own mc-to-volts mapping is not published.
  */
 #ifndef COMMUTATION_H

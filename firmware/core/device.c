@@ -1,4 +1,4 @@
-/* Command handling, PROTOCOL.md section 7 (read beside twin/device.py's DeviceCore). */
+/* Command handling, PROTOCOL.md section 7 (read beside twin/hardware/device.py's DeviceCore). */
 #include "device.h"
 
 #include <math.h>
@@ -104,7 +104,7 @@ static void info(const device_core *d, proto_frame *r, uint16_t acked_seq)
     o->time_scale = 1.0f; /* hardware runs in real time */
 }
 
-/* Index of the first bad gain point, or -1 (twin/device.py check_gains). */
+/* Index of the first bad gain point, or -1 (twin/hardware/device.py check_gains). */
 static int check_gains(const proto_set_gains *g)
 {
     if (g->count < PROTO_MIN_GAIN_POINTS)
@@ -129,7 +129,7 @@ static int check_thresholds(const proto_set_thresholds *t)
     return -1;
 }
 
-/* Index of the first unsupported IMU field, or -1 (twin/device.py imu_settings). */
+/* Index of the first unsupported IMU field, or -1 (twin/hardware/device.py imu_settings). */
 static int check_imu(const proto_set_imu *s)
 {
     static const float odrs[7] = {2000.0f, 1000.0f, 500.0f, 250.0f, 125.0f, 62.5f, 31.25f};

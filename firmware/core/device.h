@@ -1,7 +1,7 @@
 /* The device side of the protocol: commands in, one reply each, actions out.
  *
  * firmware/PROTOCOL.md section 7 ("Device behaviour"), in the same shape as the
- * Python virtual device's twin/device.py DeviceCore: device_handle_frame() is
+ * Python virtual device's twin/hardware/device.py DeviceCore: device_handle_frame() is
  * DeviceCore.handle_frame(), with the same checks in the same order, the same
  * NACK reasons and details, and the same deduplication of retries. What a
  * command sets in motion (start or stop the controller, reconfigure the IMU or

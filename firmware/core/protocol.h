@@ -1,7 +1,7 @@
 /* The host <-> device serial protocol, version 1: messages, packets, frames.
  *
  * Implemented from firmware/PROTOCOL.md (the reference for both sides; the
- * section numbers below are its). The Python side is twin/protocol.py; both
+ * section numbers below are its). The Python side is twin/hardware/protocol.py; both
  * reproduce tests/vectors/protocol_vectors.json byte for byte
  * (tests/test_firmware.py runs the vectors through this file's host build).
  *

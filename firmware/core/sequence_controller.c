@@ -1,6 +1,6 @@
 /* The paper's sequence controller (Algorithms 1 and 2), float32 C port.
  *
- * Read beside twin/controller.py: sc_step() is SequenceController.step(),
+ * Read beside twin/rig/controller.py: sc_step() is SequenceController.step(),
  * sc_update_pi_parameter() is update_pi_parameter(), sc_gains_at() is
  * gains_at(), line for line and in the same order.
  *

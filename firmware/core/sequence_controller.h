@@ -1,11 +1,11 @@
 /* The paper's sequence controller (Algorithms 1 and 2) in float32.
  *
- * This is the C twin of twin/controller.py: the same names (cs, apd,
+ * This is the C twin of twin/rig/controller.py: the same names (cs, apd,
  * integral, rps, prv_cp, tkp, tki, error, mc, cycles, laps,
  * saturated_cycles, done) and the same order of operations in sc_step() as in
  * SequenceController.step(), so the two can be read side by side. The seven
  * deviations from the printed pseudo-code are listed in sequence_controller.c
- * and in twin/controller.py's docstring; the numbers are marked there too.
+ * and in twin/rig/controller.py's docstring; the numbers are marked there too.
  *
  * Portable: no hardware access, no allocation, no libm beyond fabsf, so the
  * same file builds for the host tests and for the Cortex-M4F (whose FPU is
@@ -21,7 +21,7 @@
  * a finer table uploaded at run time. */
 #define SC_MAX_GAIN_POINTS 32u
 
-/* ControllerParams of twin/controller.py, field for field (units in the names). */
+/* ControllerParams of twin/rig/controller.py, field for field (units in the names). */
 typedef struct {
     float control_period_s;          /* 100 us: 10 kHz (section V) */
     float step_period_s;             /* 10 ms: lookup table step (section V) */
@@ -37,7 +37,7 @@ typedef struct {
     float ki_per_rad_s[SC_MAX_GAIN_POINTS];  /* Ki at each speed [command / (rad s)] */
 } ControllerParams;
 
-/* SequenceController of twin/controller.py. Fields read-only outside sc_*. */
+/* SequenceController of twin/rig/controller.py. Fields read-only outside sc_*. */
 typedef struct {
     ControllerParams p;
     const float *tps;     /* target positions tps[0..n-1] [rad], the 10 ms table */

@@ -1,0 +1,203 @@
+"""`python -m twin.export`: a run folder as ROS 2 MCAP or as a MATLAB .mat file (docs/exports.md).
+
+    python -m twin.export runs/regular_pitch_s0 --to mcap          # -> runs/regular_pitch_s0.mcap
+    python -m twin.export runs/hw1 --to mat --out hw1.mat
+
+Twin runs and hardware run folders alike: what a folder lacks (a hardware
+run's ground truth, the IMU of a run without one) is left out of the file,
+and the command says so. An existing output file is never replaced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.runfolder import rundata
+from twin.cli import Parser, atomic_file
+from twin.errors import InputError
+
+FORMATS = ("mcap", "mat")
+SENSOR_YAML = Path("mav0/imu0/sensor.yaml")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContent:
+    """What a run folder holds, on the run's own clock, as the writers take it.
+
+    Attributes
+    ----------
+    path : Path
+        The run folder.
+    meta, meta_text : dict, str
+        meta.json, parsed and as its text.
+    trace : dict of str to np.ndarray
+        trace.csv's columns (rundata.TRACE_COLUMNS), NaN where empty; time_s unshifted.
+    profile : dict of str to np.ndarray or None
+        profile.csv's columns, when there is one.
+    imu_timestamp_ns, imu_si, imu_counts : np.ndarray or None
+        mav0/imu0: int64 stamps (M,), gyro [rad/s] then accel [m/s^2] in S (M, 6), int16 counts (M, 6) or None without raw.csv.
+    gt_timestamp_ns, gt : np.ndarray or None
+        The ground truth: int64 stamps (K,) and the CSV's 16 columns after them (p_RS_R, q_RS w first, v_RS_R, b_w, b_a).
+    sensor, sensor_text : dict, str or None
+        sensor.yaml's numbers (T_BS a 4 x 4 array) and its text.
+    """
+
+    path: Path
+    meta: dict[str, Any]
+    meta_text: str
+    trace: dict[str, np.ndarray]
+    profile: dict[str, np.ndarray] | None
+    imu_timestamp_ns: np.ndarray | None
+    imu_si: np.ndarray | None
+    imu_counts: np.ndarray | None
+    gt_timestamp_ns: np.ndarray | None
+    gt: np.ndarray | None
+    sensor: dict[str, Any] | None
+    sensor_text: str | None
+
+    def lacks(self) -> list[str]:
+        """What the folder does not have, in words (for the command's report)."""
+        out = [what for what, have in (("IMU", self.imu_timestamp_ns is not None), ("ground truth", self.gt is not None),
+                                       ("raw counts", self.imu_counts is not None or self.imu_timestamp_ns is None),
+                                       ("sensor.yaml", self.sensor is not None), ("profile", self.profile is not None)) if not have]
+        return out
+
+
+def parse_sensor_yaml(text: str) -> dict[str, Any]:
+    """The numbers of the run folder's sensor.yaml (twin.sensor.imu.sensor_yaml writes it): scalars by key, T_BS as 4 x 4."""
+    out: dict[str, Any] = {}
+    for line in text.splitlines():
+        m = re.match(r"^(\w+):\s*([^#\s][^#]*?)\s*(#.*)?$", line)
+        if m:
+            try:
+                out[m.group(1)] = float(m.group(2))
+            except ValueError:
+                pass
+    block = re.search(r"(?ms)^T_BS:.*?data:\s*\[(.*?)\]", text)
+    if block:
+        out["T_BS"] = np.array([float(v) for v in block.group(1).split(",")]).reshape(4, 4)
+    return out
+
+
+def _sensor(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    f = path / SENSOR_YAML
+    if not f.is_file():
+        return None, None
+    text = f.read_text()
+    sensor = parse_sensor_yaml(text)
+    missing = [k for k in ("rate_hz", "gyroscope_noise_density", "accelerometer_noise_density", "T_BS") if k not in sensor]
+    if missing:
+        raise InputError(f"{f}: no {', '.join(missing)}")
+    return sensor, text
+
+
+def read_folder(run_dir: str | Path) -> RunContent:
+    """Read a run folder for export, stamps as int64 (rundata.read_run checks that it is one)."""
+    checked = rundata.read_run(run_dir)  # InputError when not a run folder
+    path = checked.path
+    trace = rundata._read_named(path / "trace.csv", rundata.TRACE_COLUMNS, required=("time_s",))
+    profile = None
+    if (path / "profile.csv").is_file():
+        names = rundata._header(path / "profile.csv")
+        profile = rundata._csv_columns(path / "profile.csv", {n: "float64" for n in names})[1]
+    imu_ts = imu_si = counts = None
+    if (path / rundata.IMU_DATA).is_file():
+        imu_ts, imu_si = rundata._read_positional(path / rundata.IMU_DATA, 7)
+        if (path / rundata.IMU_RAW).is_file():
+            raw_ts, raw = rundata._read_positional(path / rundata.IMU_RAW, 7)
+            if not np.array_equal(raw_ts, imu_ts):
+                raise InputError(f"{path / rundata.IMU_RAW}: its timestamps are not data.csv's")
+            counts = raw.astype(np.int16)
+    gt_ts = gt = None
+    if (path / rundata.GROUNDTRUTH_DATA).is_file():
+        gt_ts, gt = rundata._read_positional(path / rundata.GROUNDTRUTH_DATA, 17)
+    sensor, sensor_text = _sensor(path)
+    return RunContent(path, checked.meta, (path / "meta.json").read_text(), trace, profile, imu_ts, imu_si, counts, gt_ts, gt,
+                      sensor, sensor_text)
+
+
+def from_run_result(result) -> RunContent:
+    """A twin.sim.runner.RunResult's content (the arrays its CSV files are, or would be, written from), for twin.dataset.
+
+    A streamed run keeps no rows in memory: its folder's CSV files are read instead.
+    """
+    s, pose = result.imu_samples, result.pose
+    if s is None or result.trace_columns is None:
+        return read_folder(result.out)
+    path = Path(result.out)
+    sensor, sensor_text = _sensor(path)
+    ts = s.timestamps_ns()
+    gt = np.column_stack([pose["p_RS_R"], pose["q_RS"], pose["v_RS_R"], s.gyro_bias_rad_s, s.accel_bias_m_s2])
+    trace = {name: np.asarray(result.trace_columns[name], dtype=float) for name in rundata.TRACE_COLUMNS}
+    meta_text = (path / "meta.json").read_text()
+    return RunContent(path, json.loads(meta_text), meta_text, trace,
+                      {k: np.asarray(v, dtype=float) for k, v in result.profile_columns.items()},
+                      ts, np.column_stack([s.gyro_rad_s, s.accel_m_s2]), np.asarray(s.raw).astype(np.int16), ts, gt,
+                      sensor, sensor_text)
+
+
+def default_out(run_dir: str | Path, fmt: str) -> Path:
+    """RUN/../RUN_NAME.FORMAT: beside the run folder, never inside it (the folder is replaced whole by a new run)."""
+    run = Path(run_dir).absolute()
+    return run.parent / f"{run.name}.{fmt}"
+
+
+def check_format(fmt: str) -> str:
+    if fmt not in FORMATS:
+        raise InputError(f"unknown format '{fmt}': use {' or '.join(FORMATS)}")
+    return fmt
+
+
+def check_new_file(out: Path) -> Path:
+    if out.exists() or out.is_symlink():
+        raise InputError(f"{out}: exists; it is never replaced: choose another --out, or move it away yourself")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+    return out
+
+
+def write(content: RunContent, fmt: str, out: str | Path, progress=None) -> dict[str, int]:
+    """Write content as fmt to out (a temporary sibling renamed into place); returns what was written (messages or rows per part).
+
+    progress: called with the fraction done, as the MCAP writer goes.
+    """
+    from twin.data import export_mat, export_mcap
+
+    with atomic_file(out, "wb") as f:
+        if check_format(fmt) == "mcap":
+            return export_mcap.write_mcap(content, f, progress)
+        run = export_mat.write_mat(content, f)
+    return {part: len(run[part]["timestamp_ns" if part in ("imu", "groundtruth") else "time_s"])
+            for part in ("trace", "imu", "groundtruth", "profile") if part in run}
+
+
+def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progress=None) -> tuple[Path, RunContent, dict[str, int]]:
+    """The library form of the command: export a run folder; refuses an existing output. Returns (out, content, counts)."""
+    check_format(fmt)
+    out = check_new_file(Path(out) if out is not None else default_out(run_dir, fmt))
+    content = read_folder(run_dir)
+    return out, content, write(content, fmt, out, progress)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="python -m twin.export", description=__doc__.splitlines()[0])
+    parser.add_argument("run", help="a run folder (python -m twin.run, a capture or an imported log)")
+    parser.add_argument("--to", required=True, help="mcap (ROS 2 messages) or mat (MATLAB v5 struct)")
+    parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); never replaced")
+    args = parser.parse_args(argv)
+    tty = sys.stderr.isatty()
+    show = (lambda done: print(f"\r  twin.export: {done:4.0%}", end="", file=sys.stderr, flush=True)) if tty else None
+    out, content, counts = export(args.run, args.to, args.out, show)
+    if tty and args.to == "mcap":
+        print(file=sys.stderr)
+    print(f"wrote {out}  (" + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")")
+    if content.lacks():
+        print(f"{content.path} has no {', '.join(content.lacks())}: left out of {out.name}")
+    return 0

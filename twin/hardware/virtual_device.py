@@ -1,0 +1,981 @@
+"""The virtual device: the twin speaking the protocol on a pseudo-terminal, as the rig would over USB.
+
+    python -m twin.virtual_device                       # prints "virtual device on /dev/pts/N"
+    python -m twin.virtual_device --speed 4 --record sent.csv --drop-every 500
+    python -m twin.virtual_device --link /tmp/twin-device --unplug-after 5 --unplug-for 2   # capture --reconnect follows
+
+It opens a pty, prints the path of its serial end (the host opens that path,
+or the --link symlink, like any serial port), and then behaves as the
+STM32F405 does (firmware/PROTOCOL.md): it answers the commands through
+:class:`twin.hardware.device.DeviceCore`, runs the twin's closed loop (MuJoCo plant with
+the <dcmotor>, AS5048A encoder, sequence controller, MAX21100 model) in real
+time, or --speed times faster, and streams telemetry at the configured rate
+while a profile runs.
+
+Faults, on request (command-line flags, or INJECT_FAULT frames at run time):
+corrupted bytes (one byte of a frame replaced), dropped frames (their seq
+numbers used up, as a lost USB packet would), a disconnect mid-stream (the
+port closes after half a frame), clock drift (the device's clock runs fast or
+slow against the host's), a time offset (the tick counter jumps), and an
+unplug (--unplug-after T --unplug-for N: the USB cable pulled and put back, or
+the board's USB re-enumerating: the device closes its pty and removes the
+--link symlink, keeps running the profile for N device seconds, its clock and
+seq counting on as a real board's would, every frame of the gap lost, then
+opens a new pty and points the --link symlink at it, as udev gives a
+re-enumerated port the same name; a host follows it through the --link path,
+and the device sends again PLUG_GRACE_S after the host has opened it, as a
+board's USB CDC stack sends only to a host that has the port open).
+--record writes every frame the device produced, with the fault applied to it
+("unplugged" for the frames of the gap, "not_open" for those after the
+replug and before the host had the port open again), so tests can check the
+host against what was really sent.
+
+Files it will not destroy: --link replaces only a symlink to a pty
+(/dev/pts/N on Linux, /dev/ttysN on macOS; dangling or not, as an earlier
+virtual device leaves it), and refuses, before the device starts, a path
+holding anything else (a file, a folder, a link to anything else, a dangling
+one included, which may be the user's link to an unmounted disk). --record
+refuses an existing file or a symlink (it is opened O_CREAT|O_EXCL|O_NOFOLLOW)
+and is written in place, flushed every loop round, so a killed device's record
+keeps every frame up to the last round.
+
+The loop runs in 10 ms chunks (one table step): commands take effect at the
+next chunk boundary, and the output is written between chunks without
+blocking; what the host does not read waits in a bounded queue (frames beyond
+it are dropped and flagged ST_TX_OVERFLOW, as the firmware's USB queue would).
+While idle with the rotor at rest, MuJoCo is not stepped (nothing moves) and
+only the IMU model runs, so a waiting device costs about 2 % of a core.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import dataclasses
+import fcntl
+import math
+import os
+import re
+import select
+import signal
+import stat
+import struct
+import sys
+import termios
+import time
+import tty
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from twin.rig import loop, plant
+from twin.sensor import imu
+from twin.hardware import protocol as P
+from twin.rig.controller import CONTROL_RATE_HZ, SequenceController, load_controller
+from twin.hardware.device import Action, DeviceCore
+from twin.rig.encoder import Encoder, load_encoder
+from twin.errors import InputError
+from twin.cli import Parser, seed as seed_arg
+
+CHUNK_CYCLES = 100  # 10 ms of control cycles per loop iteration: one table step
+IDLE_CHUNK_CYCLES = 2000  # idle, the rotor at rest: 200 ms at a time, so a waiting device costs ~1 % CPU
+MAX_COAST_CYCLES = 100_000  # 10 s per IMU call at most
+REST_RATE_RAD_S = 1e-9  # slower than this the rotor is at rest (the bridge at 0 V brakes it in ~5 ms)
+MAX_CHUNKS_PER_ROUND = 10  # catch up at most 100 ms before looking at the port again
+OUT_QUEUE_LIMIT_BYTES = 1 << 20  # ~30 s of 1 kHz telemetry waiting for a slow host
+DRAIN_TIMEOUT_S = 10.0  # how long a disconnect waits for the host to read what was sent
+DRAIN_SETTLE_S = 0.1  # after the last write, for the kernel to hand the bytes to the serial end
+# A replugged port sends once the host has had it open this long: the host's open ends by flushing its input
+# (pyserial's reset_input_buffer), and a frame written before that flush would be lost yet recorded as sent.
+# pyserial's open takes ~1 ms; 100 ms leaves room for a loaded machine. The frames meanwhile are lost, as a
+# board's are until the host opens the port (its CDC stack sends only then).
+PLUG_GRACE_S = 0.1
+PLUG_POLL_S = 0.005  # how often a replugged device looks whether the host has opened the port yet
+NO_STEP = 0xFFFF  # step_index while no profile runs
+# The names a pty's serial end gets (os.ttyname of os.openpty's slave): Linux devpts, macOS. Only a symlink to
+# one of these is taken for one an earlier virtual device left, and replaced by --link.
+PTY_PATH = re.compile(r"/dev/(pts/[0-9]+|ttys[0-9]+)")
+RECORD_COLUMNS = ("index", "seq", "msg_id", "tick", "cycle", "step_index", "encoder_count", "command",
+                  "gyro_x_count", "gyro_y_count", "gyro_z_count", "accel_x_count", "accel_y_count",
+                  "accel_z_count", "status", "fault", "due_s")
+
+
+class TwinLoop:
+    """The twin's closed loop, advanced chunk by chunk: plant, encoder, controller and IMU.
+
+    One control cycle is one mj_step, as in twin.rig.loop.run_loop (same order
+    of operations: encoder read, controller step, volts held over the step,
+    sensordata after the step is the reading at the cycle's time).
+
+    Parameters
+    ----------
+    axis : {'pitch', 'roll'}
+        IMU mounting.
+    motor, mount : MotorParams, MountParams
+        Plant parameters.
+    encoder_params : EncoderParams
+        AS5048A model.
+    imu_params : ImuParams
+        MAX21100 settings and error model.
+    seed : int
+        Seed of the encoder's and the IMU's random draws.
+
+    Attributes
+    ----------
+    cycle : int
+        Control cycles run since power-on.
+    controller : SequenceController or None
+        The running controller, None while stopped.
+    """
+
+    def __init__(self, axis: str, motor, mount, encoder_params, imu_params: imu.ImuParams, seed: int = 0):
+        self.model = plant.build_model(axis, motor, mount)
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, self.data)
+        slices = loop.sensor_slices(self.model)
+        self._gyro, self._accel = slices["gyro"], slices["accel"]
+        encoder_seed, self._imu_seeds = np.random.SeedSequence(seed).spawn(2)
+        self.encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
+        self._n_counts = encoder_params.counts_per_rev
+        self._step_rad = encoder_params.step_rad
+        self.gain_v_per_unit = motor.driver_gain_v_per_unit
+        self.cycle = 0
+        self.controller: SequenceController | None = None
+        self.last_step = NO_STEP  # step_index once a run has ended: the step it ended on
+        self._imu_params = imu_params
+        self._new_imu(imu_params)
+
+    def _new_imu(self, params: imu.ImuParams) -> None:
+        # A fresh child stream per (re)configuration keeps every draw seeded.
+        self.imu = imu.Max21100(params, np.random.default_rng(self._imu_seeds.spawn(1)[0]),
+                                input_rate_hz=CONTROL_RATE_HZ)
+        self._imu_times = np.array([-np.inf])
+        self._imu_raw = np.zeros((1, 6), dtype=np.int16)
+        self.imu_samples = 0  # samples produced since the (re)configuration
+        self._imu_first_index = 0  # global sample index of _imu_times[0]
+
+    def set_imu(self, params: imu.ImuParams) -> None:
+        """Reconfigure the MAX21100 (range, ODR, bandwidth) from the next cycle on."""
+        self._imu_params = params
+        self._new_imu(params)
+
+    def start(self, controller_params, table_rad, loop: bool) -> None:
+        """A new run of the sequence controller over the table, from the next cycle."""
+        self.controller = SequenceController(controller_params, np.asarray(table_rad, dtype=float), loop=loop)
+
+    def stop(self) -> None:
+        """Controller off: the bridge's output goes to 0 V (the motor brakes on its back-EMF)."""
+        if self.controller is not None:
+            self.last_step = self.controller.cs
+        self.controller = None
+        self.data.ctrl[0] = 0.0
+
+    def at_rest(self) -> bool:
+        """No controller, no drive, and the rotor stopped: the physics has nothing to do."""
+        return self.controller is None and self.data.ctrl[0] == 0.0 and abs(self.data.qvel[0]) < REST_RATE_RAD_S
+
+    def coast(self, n: int) -> None:
+        """n cycles at rest without stepping MuJoCo: the sensors read what they read now.
+
+        The IMU model still runs (its noise and bias processes go on), so a
+        run after a pause sees the same sensor as one without it.
+        """
+        sens = np.broadcast_to(self.data.sensordata, (n, self.model.nsensordata))
+        self._attach_imu([], self.cycle, n, sens)
+        self.cycle += n
+
+    def run_chunk(self, n: int, sample_every: int, origin_cycle: int) -> tuple[list, bool]:
+        """Run n cycles, sampling at cycles where (cycle - origin_cycle) % sample_every == 0.
+
+        Returns
+        -------
+        rows : list of tuple
+            Per sample: (cycle, encoder_count, command, step_index, running,
+            saturated_since_previous_sample, slip, imu_index, six counts).
+        finished : bool
+            The controller reached the end of its profile in this chunk.
+        """
+        model, data = self.model, self.data
+        qpos, ctrl, sd = data.qpos, data.ctrl, data.sensordata
+        counts, mj_step = self.encoder.counts, mujoco.mj_step
+        n_counts, half, step_rad, gain = self._n_counts, self._n_counts // 2, self._step_rad, self.gain_v_per_unit
+        ctl = self.controller
+        cstep = ctl.step if ctl is not None else None
+        sens = np.empty((n, model.nsensordata))
+        rows = []
+        finished = False
+        first = self.cycle
+        phase = (first - origin_cycle) % sample_every
+        next_sample = 0 if phase == 0 else sample_every - phase
+        sat_seen = ctl.saturated_cycles if ctl is not None else 0
+        for i in range(n):
+            c = counts(qpos[0])
+            if cstep is not None:
+                mc = cstep((c - n_counts if c >= half else c) * step_rad)
+                ctrl[0] = mc * gain
+            else:
+                mc = 0.0
+            if i == next_sample:
+                if ctl is not None:
+                    sat = ctl.saturated_cycles
+                    rows.append([first + i, c, mc, ctl.cs, cstep is not None, sat > sat_seen, ctl.slip_cycles > 0])
+                    sat_seen = sat
+                else:
+                    rows.append([first + i, c, mc, self.last_step, False, False, False])
+                next_sample += sample_every
+            if cstep is not None and ctl.done:
+                # The last step's time has passed: motor off from the next cycle (deviation 7).
+                cstep, finished = None, True
+                ctrl[0] = 0.0
+            mj_step(model, data)
+            sens[i] = sd
+        self.cycle = first + n
+        if finished:
+            self.last_step = ctl.cs
+            self.controller = None
+        self._attach_imu(rows, first, n, sens)
+        return rows, finished
+
+    def _attach_imu(self, rows: list, first: int, n: int, sens: np.ndarray) -> None:
+        """Append to each row the latest MAX21100 sample at or before its cycle."""
+        t = (first + np.arange(n)) / CONTROL_RATE_HZ
+        samples = self.imu.process(t, sens[:, self._gyro], sens[:, self._accel])
+        if len(samples):
+            # Keep the previous last sample in front: a row before this chunk's first sample uses it.
+            self._imu_first_index += len(self._imu_times) - 1
+            self._imu_times = np.concatenate((self._imu_times[-1:], samples.time_s))
+            self._imu_raw = np.concatenate((self._imu_raw[-1:], samples.raw))
+            self.imu_samples += len(samples)
+        if not rows:
+            return
+        row_t = np.array([r[0] for r in rows]) / CONTROL_RATE_HZ
+        # A sample at exactly the row's time is in it (equal doubles, see Max21100.process).
+        j = np.searchsorted(self._imu_times, row_t + 1e-12, side="right") - 1
+        for r, k in zip(rows, j.tolist()):
+            r.append(self._imu_first_index + k if k > 0 or np.isfinite(self._imu_times[0]) else -1)
+            r.extend(self._imu_raw[max(k, 0)].tolist())
+
+
+@dataclasses.dataclass
+class FaultPlan:
+    """Faults to inject: periodic or random per frame, and timed events in a run.
+
+    Parameters
+    ----------
+    corrupt_every, drop_every : int
+        Corrupt / drop every N-th frame sent (0: never). Frame indices count
+        from power-on, all frame types.
+    corrupt_prob, drop_prob : float
+        Or at random, with this probability per frame.
+    lose_commands_every : int
+        Ignore every N-th command frame received, as if lost on the way in.
+    disconnect_after_s : float or None
+        Device seconds after START at which the port goes away.
+    unplug_after_s : float or None
+        Device seconds after START at which the USB link drops (the pty closed, the link removed) ...
+    unplug_for_s : float
+        ... for this many device seconds (its frames lost), before a new pty comes up behind the link.
+    clock_drift_ppm : float
+        The device clock's rate error against the host's (positive: fast).
+    time_offset_s : float
+        Jump of the tick counter, applied once, time_offset_at_s device seconds after START.
+    seed : int
+        Seed of the random choices (which frames, which byte, which value).
+    """
+
+    corrupt_every: int = 0
+    drop_every: int = 0
+    corrupt_prob: float = 0.0
+    drop_prob: float = 0.0
+    lose_commands_every: int = 0
+    disconnect_after_s: float | None = None
+    clock_drift_ppm: float = 0.0
+    time_offset_s: float = 0.0
+    time_offset_at_s: float = 1.0
+    seed: int = 0
+    unplug_after_s: float | None = None
+    unplug_for_s: float = 2.0
+
+
+class Record:
+    """The device's own account of every frame it produced (CSV, flushed every loop round)."""
+
+    def __init__(self, path: str | Path | None):
+        self.path = Path(path) if path else None
+        self._f = self._w = None
+        if self.path is not None:
+            # A new file only: never truncate one (a user's data, an earlier record) nor write through a symlink.
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            try:
+                fd = os.open(self.path, flags, 0o666)
+            except FileExistsError:
+                raise InputError(f"--record {self.path} exists: a record is a log, give a new file name") from None
+            except OSError as e:
+                raise InputError(f"--record {self.path}: cannot create it ({e.strerror})") from None
+            self._f = os.fdopen(fd, "w", newline="")  # noqa: SIM115 - closed in close()
+            self._w = csv.writer(self._f)
+        if self._w:
+            self._w.writerow(RECORD_COLUMNS)
+
+    def add(self, index: int, seq: int, msg: tuple, fault: str, cycle: int | None = None, due_s: float | None = None) -> None:
+        """One frame; due_s: the time.monotonic() at which the device's clock released it (telemetry)."""
+        if self._w is None:
+            return
+        msg_id = P.MESSAGE_IDS[type(msg)]
+        if msg_id == P.TELEMETRY:
+            self._w.writerow((index, seq, msg_id, msg.tick, cycle, msg.step_index, msg.encoder_count,
+                              repr(msg.command), *msg[4:10], msg.status, fault, "" if due_s is None else repr(due_s)))
+        else:
+            self._w.writerow((index, seq, msg_id) + ("",) * (len(RECORD_COLUMNS) - 5) + (fault, ""))
+
+    def flush(self) -> None:
+        if self._f:
+            self._f.flush()
+
+    def close(self) -> None:
+        if self._f:
+            self._f.close()
+            self._f = None
+            self._w = None
+
+
+class PtyPort:
+    """The device's end of a pseudo-terminal: non-blocking writes through a bounded queue.
+
+    The device keeps the serial end open itself, so the host may close and
+    reopen it (upload, then capture) without the device seeing a hang-up.
+    With wait_for_host (a replugged port), it holds the serial end only once
+    the host has opened it (:meth:`host_opened`): until then the master
+    reports a hang-up, which is how the device tells that nobody listens yet.
+    """
+
+    def __init__(self, link: str | Path | None = None, wait_for_host: bool = False):
+        self.link = Path(link) if link else None
+        if self.link:
+            check_link(self.link)
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)  # raw bytes both ways: no echo, no line editing, no CR/LF mapping
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.closed = False
+        self.host_open = not wait_for_host
+        if wait_for_host:
+            os.close(self.slave)
+            self.slave = -1
+        self.queue: collections.deque[bytes] = collections.deque()
+        self.queued_bytes = 0
+        self.last_send = 0.0
+        if self.link:
+            try:
+                make_link(self.link, self.path)
+            except BaseException:
+                self.close()
+                raise
+
+    def read(self) -> bytes:
+        if self.closed:
+            return b""
+        try:
+            return os.read(self.master, 65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:  # EIO: no reader has opened the serial end yet
+            return b""
+
+    def send(self, data: bytes, due_s: float = 0.0) -> None:
+        """Queue data, to be written once time.monotonic() reaches due_s (0: at once; the queue stays in order)."""
+        self.queue.append((data, due_s))
+        self.queued_bytes += len(data)
+
+    def next_due_s(self) -> float | None:
+        """When the head of the queue may go (None: nothing queued)."""
+        return self.queue[0][1] if self.queue else None
+
+    def flush(self) -> None:
+        """Write as much of the queue as is due and the pty takes now."""
+        if self.closed:
+            return
+        now = time.monotonic()
+        while self.queue:
+            head, due_s = self.queue[0]
+            if due_s > now:
+                return
+            try:
+                n = os.write(self.master, head)
+            except (BlockingIOError, InterruptedError):
+                return
+            self.queued_bytes -= n
+            self.last_send = now = time.monotonic()
+            if n < len(head):
+                self.queue[0] = (head[n:], due_s)
+                return
+            self.queue.popleft()
+
+    def host_opened(self) -> bool:
+        """Whether the host has opened the serial end (always, unless made with wait_for_host); then the device holds it too."""
+        if self.host_open or self.closed:
+            return self.host_open
+        poller = select.poll()
+        poller.register(self.master, select.POLLIN)
+        if any(ev & select.POLLHUP for _, ev in poller.poll(0)):
+            return False  # no serial-end descriptor open anywhere
+        self.slave = os.open(self.path, os.O_RDWR | os.O_NOCTTY)
+        self.host_open = True
+        return True
+
+    def drained(self) -> bool:
+        """Without waiting: the queue written, and the host has read it all (drain's test)."""
+        self.flush()
+        settled = time.monotonic() - self.last_send >= DRAIN_SETTLE_S
+        return not self.queue and settled and self.unread_bytes() == 0
+
+    def unread_bytes(self) -> int:
+        """Bytes written into the pty that the host has not read yet."""
+        buf = fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0")
+        return struct.unpack("i", buf)[0]
+
+    def drain(self, timeout_s: float) -> bool:
+        """Wait until the host has read everything sent; False on timeout.
+
+        The kernel moves bytes from the master to the serial end's buffer
+        asynchronously, so an empty buffer right after a write proves nothing:
+        the check also waits DRAIN_SETTLE_S after the last write.
+        """
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.drained():
+                return True
+            time.sleep(0.002)
+        return False
+
+    def close(self) -> None:
+        """Remove the link (first: the port's name goes before the port, as a USB node does), then close the pty.
+
+        The link is removed only while it still points at this pty: another device may have taken it over.
+        """
+        if self.closed:
+            return
+        self.closed = True
+        if self.link:
+            try:
+                if os.readlink(self.link) == self.path:
+                    os.unlink(self.link)
+            except OSError:  # gone already, or no longer a link
+                pass
+        for fd in (self.master, self.slave):
+            if fd < 0:
+                continue
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.queue.clear()
+        self.queued_bytes = 0
+
+
+def check_link(link: str | Path) -> None:
+    """Refuse a --link path that holds anything but a symlink to a pty (which an earlier device left).
+
+    Raises
+    ------
+    InputError
+        The path is a file, a folder, or a link to anything other than a pty
+        (a dangling link included: it may be the user's link to an unmounted
+        disk), or its folder does not exist.
+    """
+    link = Path(link)
+    try:
+        st = os.lstat(link)
+    except FileNotFoundError:
+        if not link.parent.is_dir():
+            raise InputError(f"--link {link}: folder {link.parent} does not exist") from None
+        return
+    except OSError as e:
+        raise InputError(f"--link {link}: cannot look at it ({e.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        target = os.readlink(link)
+        if PTY_PATH.fullmatch(target):
+            return
+        raise InputError(f"--link {link} is a symlink to {target}, not to a pty: refusing to replace it")
+    kind = "folder" if stat.S_ISDIR(st.st_mode) else "file"
+    raise InputError(f"--link {link} is an existing {kind}, not a symlink to a pty: refusing to replace it")
+
+
+def make_link(link: Path, target: str) -> None:
+    """Point the symlink at target, in one step (a temporary link renamed over the old one: never a moment without it)."""
+    check_link(link)
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
+    try:
+        os.symlink(target, tmp)
+        os.replace(tmp, link)
+    except OSError as e:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise InputError(f"--link {link}: cannot make the link ({e.strerror})") from None
+
+
+class VirtualDevice:
+    """The device: DeviceCore answering commands, TwinLoop running, telemetry out, faults in.
+
+    Parameters
+    ----------
+    core : DeviceCore
+        Command handling and settings.
+    loop : TwinLoop
+        The simulated rig.
+    port : PtyPort
+        Where the frames go.
+    faults : FaultPlan
+        Faults to inject.
+    record : Record
+        The account of every frame produced.
+    speed : float
+        Device seconds per wall-clock second.
+    """
+
+    def __init__(self, core: DeviceCore, loop: TwinLoop, port: PtyPort, faults: FaultPlan, record: Record,
+                 speed: float = 1.0, log=None):
+        self.core, self.loop, self.port, self.faults, self.record = core, loop, port, faults, record
+        self.speed = float(speed)
+        self.log = log or (lambda msg: None)
+        self._rng = np.random.default_rng(faults.seed)
+        self.seq = int(self._rng.integers(P.SEQ_MODULO))  # where the seq starts is arbitrary
+        self.frames_produced = 0
+        self._rx = b""
+        self._commands_received = 0
+        self._pending_corrupt = 0
+        self._pending_drop = 0
+        self._overflow = False
+        self.start_cycle = 0  # cycle of tick 0
+        self.tick_offset = 0  # added to the tick by a time-offset fault
+        self._offset_done = True
+        self._final_frame = False
+        self._last_imu_index = -1
+        self._drift_ppm = faults.clock_drift_ppm
+        self._anchor()
+        self.alive = True
+        self.disconnected = False
+        # The unplug fault's state: None (plugged in), "draining" (unplugged: frames produced go nowhere, while
+        # the host reads what was sent before), "down" (the pty closed, the link removed), "not_open" (a new pty
+        # behind the link, which the host has not opened yet): frames produced in every one but None are lost.
+        self.plug: str | None = None
+        self._unplug_done = False
+        self._replug_cycle = 0  # the cycle at which the link comes back
+        self._host_seen_s = None  # time.monotonic() at which the host was seen to open the replugged port
+        self.counts = collections.Counter()
+
+    # ---- time ---------------------------------------------------------------------------
+
+    def _anchor(self) -> None:
+        # Pacing restarts from now whenever the clock rate changes.
+        self._wall0 = time.monotonic()
+        self._cycle0 = self.loop.cycle
+        self._rate = CONTROL_RATE_HZ * self.speed * (1.0 + self._drift_ppm * 1e-6)
+
+    def due_cycle(self) -> int:
+        return self._cycle0 + int((time.monotonic() - self._wall0) * self._rate)
+
+    def cycle_due_s(self, cycle: int) -> float:
+        """The time.monotonic() at which the device's clock reaches cycle."""
+        return self._wall0 + (cycle - self._cycle0) / self._rate
+
+    def run_time_s(self) -> float:
+        """Device seconds since the last START."""
+        return (self.loop.cycle - self.start_cycle) / CONTROL_RATE_HZ
+
+    # ---- frames out ---------------------------------------------------------------------------
+
+    def emit(self, msg: tuple, cycle: int | None = None, droppable: bool = False) -> None:
+        """Encode, apply faults, queue and record one frame."""
+        index = self.frames_produced
+        self.frames_produced += 1
+        seq = self.seq
+        self.seq = (self.seq + 1) % P.SEQ_MODULO
+        # A telemetry frame leaves when its cycle is due, as on the rig, however long the chunk took to compute.
+        due_s = None if cycle is None else self.cycle_due_s(cycle)
+        if self.plug is not None:  # no USB link: the frame is produced (the seq used up) and goes nowhere
+            fault = "not_open" if self.plug == "not_open" else "unplugged"
+            self.counts[fault] += 1
+            self.record.add(index, seq, msg, fault, cycle, due_s)
+            return
+        if droppable and self.port.queued_bytes > OUT_QUEUE_LIMIT_BYTES:
+            self._overflow = True
+            self.counts["overflow"] += 1
+            self.record.add(index, seq, msg, "overflow", cycle, due_s)
+            return
+        frame = P.encode_frame(msg, seq)
+        fault = self._frame_fault(index)
+        if fault == "drop":
+            self.counts["drop"] += 1
+        else:
+            if fault == "corrupt":
+                frame = self._corrupt(frame)
+                self.counts["corrupt"] += 1
+            self.port.send(frame, 0.0 if due_s is None else due_s)
+        self.record.add(index, seq, msg, fault, cycle, due_s)
+
+    def _frame_fault(self, index: int) -> str:
+        f = self.faults
+        if self._pending_drop:
+            self._pending_drop -= 1
+            return "drop"
+        if self._pending_corrupt:
+            self._pending_corrupt -= 1
+            return "corrupt"
+        if (f.drop_every and index % f.drop_every == f.drop_every - 1) or (f.drop_prob and self._rng.random() < f.drop_prob):
+            return "drop"
+        if (f.corrupt_every and index % f.corrupt_every == f.corrupt_every - 1) or (
+                f.corrupt_prob and self._rng.random() < f.corrupt_prob):
+            return "corrupt"
+        return "none"
+
+    def _corrupt(self, frame: bytes) -> bytes:
+        # One byte of the frame's body, never its terminator: a corrupted
+        # terminator would also cost the following (intact) frame.
+        b = bytearray(frame)
+        i = int(self._rng.integers(len(b) - 1))
+        b[i] = (b[i] + int(self._rng.integers(1, 256))) % 256
+        return bytes(b)
+
+    def telemetry(self, row: list, base_status: int) -> P.Telemetry:
+        cycle, enc, mc, step, running, saturated, slip, imu_index = row[:8]
+        status = base_status & ~(P.ST_RUNNING | P.ST_SLIP)
+        if running:
+            status = (status | P.ST_RUNNING) & ~P.ST_DONE  # rows before the end, in the chunk that ends the run
+        if saturated:
+            status |= P.ST_SATURATED
+        if slip:
+            status |= P.ST_SLIP
+        if imu_index >= 0 and imu_index != self._last_imu_index:
+            status |= P.ST_IMU_FRESH
+        self._last_imu_index = imu_index
+        if self._overflow:
+            status |= P.ST_TX_OVERFLOW
+            self._overflow = False
+        tick = (cycle - self.start_cycle + self.tick_offset) % (1 << 32)
+        return P.Telemetry(tick, step, enc, float(np.float32(mc)), *row[8:14], status)
+
+    # ---- frames in ------------------------------------------------------------------------------
+
+    def idle(self) -> bool:
+        """Nothing to stream and the rotor at rest: the loop may coast."""
+        core = self.core
+        return not (core.running or core.stream_idle or self._final_frame) and self.loop.at_rest()
+
+    def coast_to_due(self) -> None:
+        """Idle: bring the device's clock up to now in one step (the IMU model runs, MuJoCo rests)."""
+        n = (self.due_cycle() - self.loop.cycle) // CHUNK_CYCLES * CHUNK_CYCLES
+        while n > 0:  # in pieces: after a long stall (a suspended process) the IMU arrays stay small
+            k = min(n, MAX_COAST_CYCLES)
+            self.loop.coast(k)
+            n -= k
+
+    def read_commands(self) -> None:
+        data = self.port.read()
+        if not data:
+            return
+        if self.idle():
+            self.coast_to_due()  # a START takes effect now, not where an idle device's clock had got to
+        self._rx += data
+        *frames, self._rx = self._rx.split(b"\x00")
+        if len(self._rx) > P.MAX_ENCODED_BYTES:
+            self._rx = b""  # garbage without a terminator: resynchronise on the next 0x00
+        for frame in frames:
+            if not frame:
+                continue
+            self._commands_received += 1
+            n = self.faults.lose_commands_every
+            if n and self._commands_received % n == 0:
+                self.counts["lost_command"] += 1
+                continue
+            reply, action = self.core.handle_frame(frame)
+            if reply is not None:
+                self.emit(reply)
+            if action is not None:
+                self.act(action)
+
+    def act(self, action: Action) -> None:
+        core, loop = self.core, self.loop
+        if action.kind == "start":
+            loop.start(core.controller, core.table, loop=bool(action.value))
+            self.start_cycle = loop.cycle
+            self.tick_offset = 0
+            self._offset_done = not self.faults.time_offset_s
+            self._last_imu_index = -1
+            self.log(f"START ({len(core.table)} points{', looping' if action.value else ''})")
+        elif action.kind == "stop":
+            if loop.controller is not None:
+                self._final_frame = True
+                self.log("STOP")
+            loop.stop()
+        elif action.kind == "imu":
+            loop.set_imu(action.value)
+        elif action.kind == "fault":
+            self.inject(action.value)
+
+    def inject(self, m: P.InjectFault) -> None:
+        """A fault requested by INJECT_FAULT."""
+        self.counts[f"inject_{m.kind}"] += 1
+        if m.kind == P.FAULT_CORRUPT:
+            self._pending_corrupt += max(m.count, 1)
+        elif m.kind == P.FAULT_DROP:
+            self._pending_drop += max(m.count, 1)
+        elif m.kind == P.FAULT_DISCONNECT:
+            self.faults.disconnect_after_s = self.run_time_s()
+        elif m.kind == P.FAULT_CLOCK_DRIFT:
+            self._drift_ppm = float(m.value)
+            self._anchor()
+        elif m.kind == P.FAULT_TIME_OFFSET:
+            self.tick_offset += round(m.value * CONTROL_RATE_HZ)
+
+    # ---- the loop ----------------------------------------------------------------------------------
+
+    def step_chunk(self) -> None:
+        core = self.core
+        streaming = core.running or core.stream_idle or self._final_frame
+        rows, finished = self.loop.run_chunk(CHUNK_CYCLES, core.telemetry_decimation, self.start_cycle)
+        if finished:
+            core.finished()
+            self._final_frame = True
+            self.log(f"profile finished at {self.run_time_s():.3f} s")
+        core.slip = bool(rows and rows[-1][6])
+        if streaming:
+            base = core.status()
+            for row in rows:
+                if not (row[4] or core.stream_idle or self._final_frame):
+                    break
+                self.emit(self.telemetry(row, base), cycle=row[0], droppable=True)
+                if not row[4] and self._final_frame:
+                    self._final_frame = False  # the one frame that shows the run has ended
+        if not self._offset_done and self.run_time_s() >= self.faults.time_offset_at_s:
+            self._offset_done = True
+            self.tick_offset += round(self.faults.time_offset_s * CONTROL_RATE_HZ)
+            self.counts["time_offset"] += 1
+            self.log(f"fault: tick counter jumps by {self.faults.time_offset_s:+g} s")
+
+    def disconnect(self) -> None:
+        """Let the host read all that was sent, send half a frame, and close the port."""
+        self.log(f"fault: disconnecting at {self.run_time_s():.3f} s into the run")
+        drained = self.port.drain(DRAIN_TIMEOUT_S)
+        row = self.loop.run_chunk(1, 1, self.loop.cycle)[0][0]
+        msg = self.telemetry(row, self.core.status())
+        frame = P.encode_frame(msg, self.seq)
+        index = self.frames_produced
+        self.frames_produced += 1
+        self.port.send(frame[: len(frame) // 2])
+        self.record.add(index, self.seq, msg, "truncated", row[0])
+        self.seq = (self.seq + 1) % P.SEQ_MODULO
+        self.port.drain(2.0)
+        self.record.flush()
+        self.port.close()
+        self.disconnected = True
+        self.alive = False
+        if not drained:
+            self.log("the host had not read everything before the disconnect")
+
+    def unplug(self) -> None:
+        """The USB link drops: from now on the frames produced are lost, and the port closes once the host has read
+        what was sent before (or when the link is due back, at the latest).
+
+        Waiting for that read makes the record exact (every frame recorded
+        "none" reached the host) without stalling the device's clock: the
+        loop runs on meanwhile, as a board's does.
+        """
+        self._unplug_done = True
+        self.plug = "draining"
+        self._replug_cycle = self.loop.cycle + round(self.faults.unplug_for_s * CONTROL_RATE_HZ)
+        self.counts["unplug"] += 1
+        self.log(f"fault: unplugged at {self.run_time_s():.3f} s into the run, for {self.faults.unplug_for_s:g} s")
+
+    def _port_down(self) -> None:
+        if not self.port.drained():
+            self.log("the host had not read everything sent before the unplug")
+        self.record.flush()
+        self.port.close()  # the link first, then the pty: the port's name goes with it
+        self.plug = "down"
+
+    def replug(self) -> None:
+        """The link comes back: a new pty (a re-enumerated port), the --link symlink pointed at it."""
+        link = self.port.link
+        try:
+            self.port = PtyPort(link, wait_for_host=True)
+        except InputError as e:  # something else took the link's path meanwhile: keep the pty, without the link
+            self.log(f"replug: {e}")
+            self.port = PtyPort(None, wait_for_host=True)
+        self.plug = "not_open"
+        self._host_seen_s = None
+        self.log(f"fault: replugged at {self.run_time_s():.3f} s into the run, on {self.port.path}"
+                 + (f" (link {self.port.link})" if self.port.link else ""))
+
+    def _check_plug(self) -> None:
+        f = self.faults
+        if self.plug is None:
+            if (f.unplug_after_s is not None and not self._unplug_done and self.core.running
+                    and self.run_time_s() >= f.unplug_after_s):
+                self.unplug()
+            return
+        if self.plug == "draining" and (self.loop.cycle >= self._replug_cycle or self.port.drained()):
+            self._port_down()
+        if self.plug == "down" and self.loop.cycle >= self._replug_cycle:
+            self.replug()
+        if self.plug == "not_open" and self.port.host_opened():
+            now = time.monotonic()
+            if self._host_seen_s is None:
+                self._host_seen_s = now
+            elif now - self._host_seen_s >= PLUG_GRACE_S:
+                self.plug = None
+                self.log(f"the host opened the replugged port; sending again at {self.run_time_s():.3f} s into the run")
+
+    def run(self, exit_after_s: float | None = None) -> None:
+        """Serve until stopped (SIGINT/SIGTERM, a disconnect fault, or exit_after_s of wall time)."""
+        wall_end = time.monotonic() + exit_after_s if exit_after_s else None
+        while self.alive:
+            self._check_plug()
+            self.read_commands()
+            for _ in range(MAX_CHUNKS_PER_ROUND):
+                due = self.due_cycle()
+                # A chunk is computed once its first cycle is due; its frames then leave one by one at their
+                # cycles' times (PtyPort.send), so their timing does not carry the chunk's compute time.
+                if self.loop.cycle > due:
+                    break
+                if self.idle():
+                    self.coast_to_due()
+                    break
+                self.step_chunk()
+                self._check_plug()
+                self.port.flush()
+                d = self.faults.disconnect_after_s
+                if d is not None and self.plug is None and self.core.running and self.run_time_s() >= d:
+                    self.disconnect()
+                    return
+                self.read_commands()
+            self.port.flush()
+            self.record.flush()
+            if wall_end is not None and time.monotonic() >= wall_end:
+                break
+            next_due = self.cycle_due_s(self.loop.cycle + (IDLE_CHUNK_CYCLES if self.idle() else 0))
+            frame_due = self.port.next_due_s()
+            if frame_due is not None:
+                next_due = min(next_due, frame_due)
+            wait_s = max(0.0, min(next_due - time.monotonic(), 0.05 if self.plug is None else PLUG_POLL_S))
+            # select, not poll: its timeout has microseconds (poll's whole milliseconds would delay each frame up to 1 ms).
+            writable = [self.port.master] if frame_due is not None and frame_due <= time.monotonic() else []
+            try:
+                # Unplugged, or a new pty not opened yet (its master reports a hang-up): nothing to wait on but the clock.
+                fds = [self.port.master] if self.plug in (None, "draining") else []
+                select.select(fds, writable if fds else [], [], wait_s)
+            except InterruptedError:
+                pass
+
+    def close(self) -> None:
+        self.record.close()
+        self.port.close()
+
+
+# ---- command line ---------------------------------------------------------------------------------
+
+def parse_args(argv):
+    parser = Parser(prog="python -m twin.virtual_device", description=__doc__.splitlines()[0])
+    parser.add_argument("--axis", default="pitch", help="pitch or roll (the IMU's mounting); default pitch")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
+    parser.add_argument("--speed", type=float, default=1.0, help="device seconds per wall second (default 1: real time)")
+    parser.add_argument("--telemetry-rate-hz", type=int, default=1000, help="power-on telemetry rate, dividing 10000 (default 1000)")
+    parser.add_argument("--capacity", type=int, default=16384, help="profile table capacity in points (default 16384)")
+    parser.add_argument("--link", default=None, help="also make this symlink to the serial end (e.g. /tmp/twin-device)")
+    parser.add_argument("--record", default=None, help="write every frame produced, with its fault, to this CSV")
+    parser.add_argument("--exit-after", type=float, default=None, help="stop after this many wall seconds")
+    for name in ("motor", "mount", "encoder", "controller", "imu"):
+        parser.add_argument(f"--{name}-params", default=None, help=f"{name} TOML (default assets/params/{name}.toml)")
+    parser.add_argument("--gains", default=None, help="gain table TOML (default assets/params/gains.toml)")
+    g = parser.add_argument_group("faults")
+    g.add_argument("--corrupt-every", type=int, default=0, help="corrupt one byte of every N-th frame")
+    g.add_argument("--corrupt-prob", type=float, default=0.0, help="corrupt each frame with this probability")
+    g.add_argument("--drop-every", type=int, default=0, help="drop every N-th frame")
+    g.add_argument("--drop-prob", type=float, default=0.0, help="drop each frame with this probability")
+    g.add_argument("--lose-commands-every", type=int, default=0, help="ignore every N-th command received")
+    g.add_argument("--disconnect-after", type=float, default=None, help="close the port this many device seconds after START")
+    g.add_argument("--unplug-after", type=float, default=None,
+                   help="unplug the USB link this many device seconds after START (the pty closed, the --link removed) ...")
+    g.add_argument("--unplug-for", type=float, default=2.0,
+                   help="... for this many device seconds, its frames lost, then replug on a new pty behind --link (default 2)")
+    g.add_argument("--clock-drift-ppm", type=float, default=0.0, help="device clock rate error against the host (positive: fast)")
+    g.add_argument("--time-offset", type=float, default=0.0, help="the tick counter jumps by this many seconds ...")
+    g.add_argument("--time-offset-at", type=float, default=1.0, help="... this many device seconds after START (default 1)")
+    parser.add_argument("--quiet", action="store_true", help="print only the port path")
+    return parser.parse_args(argv)
+
+
+def check_args(a) -> None:
+    if not (math.isfinite(a.speed) and 0 < a.speed <= 100):
+        raise InputError(f"--speed must lie in (0, 100], got {a.speed}")
+    if not 1 <= a.telemetry_rate_hz <= CONTROL_RATE_HZ or CONTROL_RATE_HZ % a.telemetry_rate_hz:
+        raise InputError(f"--telemetry-rate-hz must divide {CONTROL_RATE_HZ}, got {a.telemetry_rate_hz}")
+    if not 2 <= a.capacity <= 65535:
+        raise InputError(f"--capacity must lie in 2..65535 points, got {a.capacity}")
+    for name in ("corrupt_every", "drop_every", "lose_commands_every"):
+        if getattr(a, name) < 0:
+            raise InputError(f"--{name.replace('_', '-')} must not be negative")
+    for name in ("corrupt_prob", "drop_prob"):
+        if not 0 <= getattr(a, name) < 1:
+            raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1)")
+    if a.disconnect_after is not None and not a.disconnect_after >= 0:
+        raise InputError("--disconnect-after must be a non-negative number of seconds")
+    if a.unplug_after is not None and not (math.isfinite(a.unplug_after) and a.unplug_after >= 0):
+        raise InputError("--unplug-after must be a non-negative number of seconds")
+    if not (math.isfinite(a.unplug_for) and 0 < a.unplug_for <= 3600):  # an hour: longer is a rig switched off
+        raise InputError(f"--unplug-for must lie in (0, 3600] seconds, got {a.unplug_for}")
+    # The files, before anything is loaded or opened (PtyPort and Record check again as they make them).
+    if a.link:
+        check_link(a.link)
+    if a.record and os.path.lexists(a.record):
+        raise InputError(f"--record {a.record} exists: a record is a log, give a new file name")
+    if not abs(a.clock_drift_ppm) < 1e5:
+        raise InputError("--clock-drift-ppm must lie within +-1e5")
+
+
+def build_device(a, log=None) -> VirtualDevice:
+    """A VirtualDevice from parsed arguments (the TOML files loaded, the pty opened)."""
+    motor = plant.load_motor(a.motor_params)
+    mount = plant.load_mount(a.mount_params)
+    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
+    imu_params = imu.load_imu(a.imu_params)
+    loop = TwinLoop(a.axis, motor, mount, load_encoder(a.encoder_params), imu_params, seed=a.seed)
+    core = DeviceCore(controller, imu_params, table_capacity=a.capacity, telemetry_rate_hz=a.telemetry_rate_hz,
+                      device_kind=P.DEVICE_VIRTUAL, supports_faults=True,
+                      encoder_bits=loop.encoder.params.bits, time_scale=a.speed)
+    faults = FaultPlan(a.corrupt_every, a.drop_every, a.corrupt_prob, a.drop_prob, a.lose_commands_every,
+                       a.disconnect_after, a.clock_drift_ppm, a.time_offset, a.time_offset_at, a.seed,
+                       a.unplug_after, a.unplug_for)
+    record = Record(a.record)
+    try:
+        port = PtyPort(a.link)
+    except BaseException:
+        record.close()
+        if record.path is not None:
+            record.path.unlink()  # the header only, made a moment ago by this process: no record of anything
+        raise
+    return VirtualDevice(core, loop, port, faults, record, speed=a.speed, log=log)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    check_args(a)
+    from twin.sea.ship import check_axis
+
+    check_axis(a.axis)
+    log = (lambda msg: None) if a.quiet else (lambda msg: print(f"virtual device: {msg}", file=sys.stderr, flush=True))
+    device = build_device(a, log)
+    print(f"virtual device on {device.port.path}" + (f" (link {a.link})" if a.link else ""), flush=True)
+    stop = lambda *_: setattr(device, "alive", False)  # noqa: E731
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    try:
+        device.run(a.exit_after)
+    finally:
+        device.close()
+    summary = ", ".join(f"{k} {v}" for k, v in sorted(device.counts.items())) or "no faults"
+    log(f"{device.frames_produced} frames produced; {summary}" + ("; disconnected" if device.disconnected else ""))
+    return 0

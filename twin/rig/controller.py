@@ -1,0 +1,245 @@
+"""The paper's sequence controller (Algorithms 1 and 2), ported for the twin.
+
+Every control cycle (10 kHz, section V) reads the encoder angle cp, compares
+it with the current table target tps[cs], advances to the next step once the
+step's time has passed and the error is small, and drives the motor with a PI
+whose gains are re-scheduled every 1 ms from the speed needed to reach the
+target on time (Algorithm 2). The firmware (firmware/) runs the same
+operations in the same order in float32.
+
+Deviations from the printed pseudo-code (docs/design.md, Controller semantics),
+each the evident intent of a slip in print:
+
+1. (Withdrawn.) Line 17 is kept as printed: a step advances on the signed
+   `error <= er_th`, so a rotor above its target (error < 0) never holds the
+   sequence back, and one below it by more than er_th waits. The port used
+   |error| until measured: with every gain table tried, the printed test keeps
+   more runs on the profile under friction, cogging and encoder noise
+   (docs/fidelity.md).
+2. Line 23 `if apd % 10` is true nine cycles in ten; the velocity and gain
+   update run when apd % 10 == 0, every tenth cycle (1 ms, as the text says).
+3. Line 24 differentiates the step index cs; the velocity rps is the encoder
+   angle's change over that 1 ms.
+4. Alg. 2's remaining time T_s = 0.01 - apd * 0.0001 reaches zero at apd = 100
+   and goes negative while a step waits for the error threshold; it is bounded
+   below by one control period so the slope stays finite and of the right sign.
+5. The gains are interpolated on |slope|, clamped to the table's 0.05-15 rad/s
+   (a negative slope needs the same gains as a positive one).
+6. The command is saturated (Constrained) with conditional-integration
+   anti-windup: while saturated, an error that would push further into the
+   limit is not integrated.
+7. Lines 31-34 loop the profile; the twin stops at its end (after the last
+   step's time has passed) unless asked to loop.
+
+mu1 and mu2 scale the whole gain table, the initial gains included (the
+printed Alg. 2 scales only the gains it interpolates).
+
+As printed, the error of the cycle in which a step advances is still the old
+target's (line 16 precedes line 17); the new target applies from the next
+cycle, and the integrator restarts from that old error. Both are kept.
+
+A step advances only when its time has passed and the error is below the
+threshold, so the sequence can fall behind the clock: `slip_cycles` says by how much.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import InputError
+from twin.params import build, default_path, read_toml, require_positive
+
+CONTROL_RATE_HZ = 10000  # paper, section V: the sequence controller runs at 10 kHz (the one place this rate is set)
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Algorithm 1 and 2 settings; gains in continuous-time units (see controller.toml)."""
+
+    control_period_s: float  # 100 us: the controller runs at 10 kHz (section V)
+    step_period_s: float  # 10 ms: lookup table step (section V)
+    error_threshold_rad: float  # er_th (Alg. 1 line 4)
+    velocity_period_s: float  # 1 ms: rps and the gain update (section V)
+    velocity_threshold_rad_s: float  # v_th (Alg. 2 line 6)
+    mu1: float  # Kp tune factor (Alg. 2)
+    mu2: float  # Ki tune factor (Alg. 2)
+    command_limit: float  # |mc| bound of Constrained(), in command units
+    speeds_rad_s: tuple[float, ...]  # the 20 table speeds, 0.05-15 rad/s (Fig. 8)
+    kp_per_rad: tuple[float, ...]  # Kp at each speed [command units / rad]
+    ki_per_rad_s: tuple[float, ...]  # Ki at each speed [command units / (rad s)]
+
+    @property
+    def step_cycles(self) -> int:
+        """sq_th: control cycles per table step (Alg. 1 line 5: 100)."""
+        return round(self.step_period_s / self.control_period_s)
+
+    @property
+    def velocity_cycles(self) -> int:
+        """Control cycles per velocity/gain update (10)."""
+        return round(self.velocity_period_s / self.control_period_s)
+
+
+def load_schedule(path: str | Path | None = None):
+    """The [schedule] table of controller.toml: how tools/tune_gains.py designs gains.toml."""
+    from twin.rig.tuning import Schedule
+
+    path = Path(path) if path is not None else default_path("controller")
+    table = read_toml(path)
+    if "schedule" not in table:
+        raise InputError(f"{path}: missing table [schedule]")
+    return build(Schedule, table["schedule"], f"{path} [schedule]")
+
+
+def load_controller(
+    path: str | Path | None = None, gains_path: str | Path | None = None, command_limit: float | None = None
+) -> ControllerParams:
+    """Controller settings (controller.toml) with the gain table (gains.toml).
+
+    `command_limit` overrides the file's (twin.run passes the motor's).
+    """
+    path = Path(path) if path is not None else default_path("controller")
+    gains_path = Path(gains_path) if gains_path is not None else default_path("gains")
+    table = dict(read_toml(path))
+    table.pop("schedule", None)
+    gains = read_toml(gains_path)
+    for key in gains:
+        if key not in ("speeds_rad_s", "kp_per_rad", "ki_per_rad_s"):
+            raise InputError(f"{gains_path}: unknown key '{key}'")
+        if key in table:
+            raise InputError(f"{path}: key '{key}' belongs in {gains_path.name}")
+    table.update(gains)
+    if command_limit is not None:
+        table["command_limit"] = command_limit
+    p = build(ControllerParams, table, str(path))
+    for name in ("control_period_s", "step_period_s", "error_threshold_rad", "velocity_period_s", "command_limit"):
+        require_positive(getattr(p, name), f"{path}: key '{name}'")
+    if not (len(p.speeds_rad_s) == len(p.kp_per_rad) == len(p.ki_per_rad_s)):
+        raise InputError(f"{path}: speeds_rad_s, kp_per_rad and ki_per_rad_s must have the same length")
+    if any(b <= a for a, b in zip(p.speeds_rad_s, p.speeds_rad_s[1:])):
+        raise InputError(f"{path}: key 'speeds_rad_s' must be strictly increasing")
+    if abs(p.step_cycles * p.control_period_s - p.step_period_s) > 1e-12:
+        raise InputError(f"{path}: step_period_s must be a whole number of control periods")
+    return p
+
+
+class SequenceController:
+    """Algorithm 1 with Algorithm 2, one call of `step` per control cycle.
+
+    Parameters
+    ----------
+    params : ControllerParams
+    table_rad : array of the target positions tps[0..N-1] (the 10 ms profile).
+    loop : restart at tps[0] after the last step (the firmware's behaviour),
+        instead of finishing.
+    n_steps : the whole table's length when table_rad is only its first
+        window (a long run fed by `slide`, so that it never holds the table);
+        None: table_rad is the whole table.
+
+    State after each `step` (names as in the paper): cs (current step index),
+    apd (cycles into the step), integral (int), tkp / tki (gains in use, tki
+    per cycle), rps (velocity, rad/s), error (rad), mc (command), done.
+    """
+
+    def __init__(self, params: ControllerParams, table_rad: np.ndarray, loop: bool = False, n_steps: int | None = None):
+        table = np.asarray(table_rad, dtype=float)
+        if table.ndim != 1 or len(table) < (2 if n_steps is None else 1):
+            raise InputError("the controller needs a table of at least 2 target positions")
+        if n_steps is not None and (loop or n_steps < max(2, len(table))):
+            raise ValueError("a windowed table needs n_steps >= 2 and its window, and cannot loop")
+        self.p = params
+        self.tps = table.tolist()  # Python floats: cheaper than numpy scalars in the 10 kHz loop
+        self.tps_base = 0  # the table index of tps[0]: step cs reads tps[cs - tps_base]
+        self.n = len(self.tps) if n_steps is None else n_steps
+        self.loop = loop
+        self._dt = params.control_period_s
+        self._sq_th = params.step_cycles
+        self._vel_cycles = params.velocity_cycles
+        self._speeds = list(params.speeds_rad_s)
+        self._kp = [params.mu1 * k for k in params.kp_per_rad]
+        # Alg. 1 sums the error once per cycle (int = int + error), so Ki acts per cycle.
+        self._ki = [params.mu2 * k * self._dt for k in params.ki_per_rad_s]
+        self.cs = 0
+        self.apd = 0
+        self.integral = 0.0
+        self.rps = 0.0
+        self.prv_cp: float | None = None
+        self.error = 0.0
+        self.mc = 0.0
+        self.cycles = 0
+        self.laps = 0
+        self.saturated_cycles = 0
+        self.done = False
+        self.tkp, self.tki = self._kp[0], self._ki[0]  # initial PI parameters: the lowest speed's
+
+    @property
+    def slip_cycles(self) -> int:
+        """How far the sequence is behind the clock, in control cycles (>= 0)."""
+        # apd counts on past sq_th while a step waits for the error threshold.
+        return self.cycles - ((self.laps * self.n + self.cs) * self._sq_th + min(self.apd, self._sq_th))
+
+    def slide(self, first: int, window_rad) -> None:
+        """Hold table entries [first, first + len(window_rad)) instead (a windowed table).
+
+        The caller keeps the current step cs inside the window: cs advances
+        at most once per step_cycles cycles, so a window of the next
+        cycles // step_cycles + 2 entries from cs lasts that many cycles.
+        """
+        self.tps = np.asarray(window_rad, dtype=float).tolist()
+        self.tps_base = first
+
+    def gains_at(self, speed_rad_s: float) -> tuple[float, float]:
+        """Linear interpolation of (mu1 Kp, mu2 Ki per cycle) on |speed|, clamped to the table."""
+        v = abs(speed_rad_s)
+        s = self._speeds
+        if v <= s[0]:
+            return self._kp[0], self._ki[0]
+        if v >= s[-1]:
+            return self._kp[-1], self._ki[-1]
+        i = bisect.bisect_right(s, v)
+        f = (v - s[i - 1]) / (s[i] - s[i - 1])
+        return (self._kp[i - 1] + f * (self._kp[i] - self._kp[i - 1]), self._ki[i - 1] + f * (self._ki[i] - self._ki[i - 1]))
+
+    def update_pi_parameter(self, cp: float) -> None:
+        """Algorithm 2: re-schedule the gains from the slope needed to reach tps[cs] on time."""
+        remaining_s = max(self.p.step_period_s - self.apd * self._dt, self._dt)  # deviation 4
+        slope = (self.tps[self.cs - self.tps_base] - cp) / remaining_s
+        if abs(slope - self.rps) > self.p.velocity_threshold_rad_s:
+            self.tkp, self.tki = self.gains_at(slope)  # deviation 5
+
+    def step(self, cp: float) -> float:
+        """One control cycle on encoder angle cp [rad]; returns the saturated command mc."""
+        error = self.tps[self.cs - self.tps_base] - cp
+        if error <= self.p.error_threshold_rad and self.apd >= self._sq_th:  # line 17, signed as printed
+            self.cs += 1
+            self.apd = 0
+            self.integral = 0.0
+        integral = self.integral + error
+        if self.apd % self._vel_cycles == 0:  # deviation 2
+            if self.prv_cp is not None:
+                self.rps = (cp - self.prv_cp) / (self._vel_cycles * self._dt)  # deviation 3
+            self.prv_cp = cp
+            self.update_pi_parameter(cp)
+        mc = self.tkp * error + self.tki * integral
+        limit = self.p.command_limit
+        if mc > limit or mc < -limit:  # Constrained(mc), deviation 6
+            mc = limit if mc > 0 else -limit
+            self.saturated_cycles += 1
+            if (error > 0) == (mc > 0):
+                integral = self.integral  # do not wind further into the limit
+        self.integral = integral
+        self.error = error
+        self.mc = mc
+        self.apd += 1
+        self.cycles += 1
+        if self.cs >= self.n - 1 and self.apd >= self._sq_th:  # deviation 7
+            if self.loop:
+                self.cs = 0
+                self.apd = 0
+                self.laps += 1
+            else:
+                self.done = True
+        return mc

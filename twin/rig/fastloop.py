@@ -1,0 +1,221 @@
+"""Build and load twin/rig/_fastloop.c: the 10 kHz loop compiled, calling MuJoCo's C mj_step directly.
+
+The shared library is compiled on first use with the system C compiler
+(``$CC``, else ``cc``/``gcc``) into a cache folder (``$TWIN_CACHE_DIR``, else
+``$XDG_CACHE_HOME/twin`` or ``~/.cache/twin``), named by a hash of the source
+and the flags so that an edited source is rebuilt. No MuJoCo header is
+needed: the library receives the address of ``mj_step`` in the libmujoco the
+Python bindings loaded, and raw pointers to the model, the data and the
+arrays inside the data. build() compiles the IMU's filters (twin/sensor/_iir.c,
+loaded by twin/sensor/iir.py) the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import mujoco
+
+SOURCE = Path(__file__).with_name("_fastloop.c")
+# -ffp-contract=off: no fused multiply-add, so each operation rounds as Python's does.
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+
+
+class FastLoopUnavailable(RuntimeError):
+    """The compiled loop cannot be built or loaded (no C compiler, or it failed)."""
+
+
+class Controller(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("dt", "step_period", "er_th", "v_th", "limit")] + [
+        (n, ctypes.c_int64) for n in ("sq_th", "vel_cycles", "n_speeds", "n", "loop")
+    ] + [(n, ctypes.POINTER(ctypes.c_double)) for n in ("speeds", "kp", "ki", "tps")] + [
+        (n, ctypes.c_int64) for n in ("cs", "apd", "has_prv_cp", "cycles", "laps", "saturated_cycles", "done")
+    ] + [(n, ctypes.c_double) for n in ("integral", "rps", "prv_cp", "error", "mc", "tkp", "tki")] + [
+        ("playback", ctypes.POINTER(ctypes.c_double)),
+        ("n_playback", ctypes.c_int64),
+        ("tps_base", ctypes.c_int64),
+    ]
+
+
+class EncoderState(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("per_step", "step", "noise", "inl", "inl_phase")] + [
+        ("n", ctypes.c_int64),
+        ("half", ctypes.c_int64),
+    ]
+
+
+class Loop(ctypes.Structure):
+    _fields_ = [
+        ("mj_step", ctypes.c_void_p),
+        ("model", ctypes.c_void_p),
+        ("data", ctypes.c_void_p),
+        ("qpos", ctypes.c_void_p),
+        ("qvel", ctypes.c_void_p),
+        ("ctrl", ctypes.c_void_p),
+        ("sensordata", ctypes.c_void_p),
+        ("nsensordata", ctypes.c_int64),
+        ("trace_every", ctypes.c_int64),
+        ("gain", ctypes.c_double),
+        ("timestep", ctypes.c_double),
+        ("user_error", ctypes.c_void_p),
+    ]
+
+
+_lib = None
+_mj_step_addr = None
+_user_error_addr = None
+
+
+def _cache_dir() -> Path:
+    if os.environ.get("TWIN_CACHE_DIR"):
+        return Path(os.environ["TWIN_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "twin"
+
+
+def _compiler() -> str:
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc.split()[0]):
+            return cc
+    raise FastLoopUnavailable(
+        "twin's fast loop needs a C compiler (cc, gcc or clang, or $CC) to build twin/rig/_fastloop.c; "
+        "install one, or use the pure-Python loop (run_loop(fast=False), python -m twin.run --python-loop)"
+    )
+
+
+def build(source: Path = SOURCE) -> Path:
+    """The compiled library of a C source of twin's (the loop by default), compiling it first if the cache lacks it."""
+    try:
+        return _build(source)
+    except OSError as exc:  # no source installed, an unwritable cache folder, ...
+        raise FastLoopUnavailable(f"cannot build the fast loop ({exc}); set TWIN_CACHE_DIR to a writable folder") from exc
+
+
+def _private(path: Path, st: os.stat_result) -> bool:
+    """Owned by this user and writable by nobody else: only then is code loaded from it."""
+    return st.st_uid == os.getuid() and not st.st_mode & 0o022
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _trusted(out: Path, tag: str) -> bool:
+    """Whether a cached library may be loaded: a regular file of ours, and the very bytes its build recorded.
+
+    The record (OUT.sha256: the build's tag, from the source, compiler and
+    flags, and the library's SHA-256) is written by _build beside the library;
+    a library changed since, or one without its record, is built again.
+    """
+    try:
+        st = os.lstat(out)
+        record = out.with_suffix(".sha256")
+        if not (os.path.isfile(out) and not out.is_symlink() and _private(out, st) and _private(record, os.lstat(record))):
+            return False
+        return record.read_text().split() == [tag, _sha256(out)]
+    except OSError:
+        return False
+
+
+def _build(source: Path) -> Path:
+    src = source.read_bytes()
+    cc = _compiler()
+    tag = hashlib.sha256(src + " ".join([cc] + CFLAGS).encode()).hexdigest()[:16]
+    out = _cache_dir() / f"{source.stem}-{tag}.so"
+    out.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    if not _private(out.parent, os.stat(out.parent)):
+        # Another user could swap a library in there between the check and the load.
+        raise FastLoopUnavailable(f"the cache folder {out.parent} is not yours alone (owner or group/other write); "
+                                  "set TWIN_CACHE_DIR to a private folder")
+    if _trusted(out, tag):
+        return out
+    # Compile to a private name, then rename: concurrent first uses (parallel tests) never see a half-written file.
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
+    os.close(fd)
+    try:
+        proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(source), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise FastLoopUnavailable(f"compiling {source} with {cc} failed:\n{proc.stderr.strip()}")
+        os.chmod(tmp, 0o755 & ~_umask())
+        with _private_file(out.with_suffix(".sha256")) as f:
+            f.write(f"{tag} {_sha256(Path(tmp))}\n")
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out
+
+
+def _umask() -> int:
+    from twin.cli import _umask as umask
+
+    return umask()
+
+
+@contextlib.contextmanager
+def _private_file(path: Path):
+    """A file written under a private name and renamed into place (concurrent builds each write a whole one)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            yield f
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _libmujoco_path() -> Path:
+    pkg = Path(mujoco.__file__).parent
+    libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")) + sorted(pkg.glob("mujoco*.dll"))
+    if not libs:
+        raise FastLoopUnavailable(f"no libmujoco found beside the mujoco bindings in {pkg}")
+    return libs[-1]
+
+
+def load():
+    """(the loaded library, the address of mj_step): built and opened once per process."""
+    global _lib, _mj_step_addr, _user_error_addr
+    if _lib is None:
+        lib = ctypes.CDLL(str(build()))
+        f = lib.twin_loop_chunk
+        f.restype = ctypes.c_int64
+        f.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Controller), ctypes.POINTER(EncoderState),
+                      ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
+                      ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_int64)]
+        lib.twin_last_error.restype = ctypes.c_char_p
+        lib.twin_last_error.argtypes = []
+        # The same file the bindings loaded, so dlopen returns that very library (one MuJoCo in the process).
+        mj = ctypes.CDLL(str(_libmujoco_path()))
+        _mj_step_addr = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
+        # The global handler variable itself: the loop points it at its own handler while it runs.
+        _user_error_addr = ctypes.addressof(ctypes.c_void_p.in_dll(mj, "mju_user_error"))
+        _lib = lib
+    return _lib, _mj_step_addr
+
+
+def user_error_address() -> int:
+    """The address of libmujoco's ``mju_user_error`` variable (load() first)."""
+    load()
+    return _user_error_addr
+
+
+def mujoco_error(lib) -> Exception:
+    """A fatal MuJoCo error from the compiled loop, as the bindings raise it from mj_step (mujoco.FatalError)."""
+    return mujoco.FatalError(lib.twin_last_error().decode(errors="replace"))
+
+
+def available() -> bool:
+    """Whether the compiled loop can be used here."""
+    try:
+        load()
+    except FastLoopUnavailable:
+        return False
+    return True

@@ -1,0 +1,119 @@
+"""The twin as a library: one call makes a run in memory, and writes it only when asked.
+
+    import dataclasses, twin
+    run = twin.simulate("irregular", axis="roll", seed=3)          # the shipped rig, the MAX21100 model
+    run.metrics["maxe_rad"], run.imu.gyro_rad_s, run.groundtruth["q_RS"]
+    p = twin.load_params()
+    stiff = dataclasses.replace(p, motor=dataclasses.replace(p.motor, coulomb_friction_n_m=2e-3))
+    run = twin.simulate("regular", params=stiff, imu="ideal")
+    run.write("runs/x")                                            # the folder python -m twin.run writes
+
+A run is the very computation `python -m twin.run` makes (twin.sim.runner.one_piece):
+the same options and parameters give the same run folder, byte for byte.
+Runs longer than twin.runfolder.stream.STREAM_ABOVE_S are the command's to stream to
+disk; here they are refused, since a run in memory holds every 10 kHz row.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from twin.sensor import imu
+from twin.runfolder import stream
+from twin.sea.profile import build_source_of
+from twin.sim import runner
+from twin.errors import InputError
+from twin.sim.rigparams import Params, load_params
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """A twin run in memory: what its run folder would hold, as numpy arrays.
+
+    Attributes
+    ----------
+    meta : dict
+        meta.json: the options, every parameter, the Table III metrics and the slip.
+    trace : dict of str to np.ndarray
+        trace.csv's columns: time_s, reference_rad, target_rad, step_index,
+        encoder_rad, angle_rad (the true rotor angle), rate_rad_s, command.
+    profile : dict of str to np.ndarray
+        profile.csv's columns: the 10 ms table (time_s, angle_rad, rate_rad_s, accel_rad_s2[, heave_*]).
+    imu : twin.sensor.imu.ImuSamples or None
+        The MAX21100's samples (gyro_rad_s, accel_m_s2 in S, raw counts, timestamps_ns()); None with imu=None.
+    groundtruth : dict of str to np.ndarray or None
+        The IMU's pose at its sample times: p_RS_R [m], q_RS (w, x, y, z), v_RS_R [m/s].
+    """
+
+    meta: dict
+    trace: dict
+    profile: dict
+    imu: imu.ImuSamples | None
+    groundtruth: dict | None
+    _piece: runner.Piece = dataclasses.field(repr=False)
+
+    @property
+    def metrics(self) -> dict | None:
+        """Table III's MAE, MAXE and RMSE [rad] of the rotor angle against the profile (None for the open-loop chirp)."""
+        return self.meta["tracking"]
+
+    @property
+    def slip_s(self) -> float:
+        """How far the controller's schedule fell behind the table's clock by the end [s]."""
+        return self.meta["slip"]["seconds"]
+
+    @property
+    def tracking_error_rad(self) -> np.ndarray:
+        """The true rotor angle minus the profile's, at the trace's rows."""
+        return self.trace["angle_rad"] - self.trace["reference_rad"]
+
+    def write(self, folder: str | Path) -> Path:
+        """Write the run folder (as python -m twin.run --out folder does); an existing folder only if a run folder."""
+        return self._piece.write(Path(folder))
+
+
+def simulate(profile: str = "regular", axis: str = "pitch", seed: int = 0, duration_s: float | None = None,
+             params: Params | None = None, imu: str | None = "default", trace_rate_hz: int = 1000) -> Run:
+    """One twin run, in memory.
+
+    Parameters
+    ----------
+    profile : str
+        regular (eq. 14), irregular (eq. 15), static, chirp (open-loop command sweep),
+        sweep (closed-loop angle sweep), or the path of a time_s,angle_rad CSV.
+    axis : str
+        pitch (IMU y on the motor axis) or roll (IMU x on it).
+    seed : int
+        Seed of every random draw (irregular phases, encoder noise, IMU errors).
+    duration_s : float, optional
+        Seconds (default 20; a CSV's own length), up to twin.runfolder.stream.STREAM_ABOVE_S.
+    params : twin.Params, optional
+        Every parameter (default: load_params(), the shipped files); vary one with dataclasses.replace.
+    imu : "default", "ideal" or None
+        The MAX21100 model, the same sensor with every error off, or no IMU.
+    trace_rate_hz : int
+        Rows per second of the trace, dividing 10000.
+
+    Raises
+    ------
+    twin.errors.InputError
+        Anything python -m twin.run refuses with one line: an unknown profile
+        or axis, a profile the rig cannot follow, a diverged simulation, ...
+    """
+    opts = runner.RunOptions(profile, axis, seed, duration_s, trace_rate_hz, imu)
+    opts.check()
+    if params is None:
+        params = load_params(sea=profile in ("regular", "irregular"))
+    if not isinstance(params, Params):
+        raise InputError(f"params must be a twin.Params (twin.load_params()), got {type(params).__name__}")
+    source = build_source_of(profile, axis, duration_s, seed, params)
+    if source.duration_s > stream.STREAM_ABOVE_S:
+        raise InputError(f"a {source.duration_s:g} s run is longer than the {stream.STREAM_ABOVE_S:g} s held in memory; "
+                         "stream it to disk with python -m twin.run --duration ...")
+    runner.check_table(opts, params, source)
+    prof = source.whole()
+    piece = runner.one_piece(opts, params, prof, runner.make_driver(opts, params, source, prof))
+    return Run(piece.meta, piece.trace_columns, piece.profile_columns, piece.samples, piece.pose, piece)

@@ -1,0 +1,255 @@
+"""One twin run: the profile's table driven through the rig at 10 kHz, the IMU synthesised, the run folder written.
+
+python -m twin.run (twin/run.py) and twin.simulate (twin/sim/api.py) are both
+this module's execute / one_piece over RunOptions and a twin.Params.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from twin.cli import atomic_dir, check_out, check_space
+from twin.errors import InputError
+from twin.params import as_dict
+from twin.rig import loop, metrics, plant
+from twin.rig.controller import CONTROL_RATE_HZ, SequenceController
+from twin.rig.encoder import Encoder
+from twin.runfolder import csvio, euroc, runs, stream
+from twin.sea import profile, ship
+from twin.sea.chirp import chirp_command
+from twin.sea.profile import NAMED_PROFILES, build_source_of
+from twin.sensor import groundtruth, imu
+from twin.sim.rigparams import Params
+
+
+IMU_CHUNK_CYCLES = 10000  # feed the IMU model 1 s at a time (its per-call cost is ~0.1 ms)
+
+
+def synthesise_imu(trace: loop.Trace, params: imu.ImuParams, rng: np.random.Generator):
+    """The MAX21100's samples from MuJoCo's accelerometer and gyro rows at 10 kHz."""
+    model = imu.Max21100(params, rng, input_rate_hz=CONTROL_RATE_HZ)
+    t = trace.full_time_s
+    gyro, accel = trace.sensor("gyro"), trace.sensor("accel")
+    chunks = [model.process(t[i : i + IMU_CHUNK_CYCLES], gyro[i : i + IMU_CHUNK_CYCLES], accel[i : i + IMU_CHUNK_CYCLES])
+              for i in range(0, len(t), IMU_CHUNK_CYCLES)]
+    return imu.ImuSamples.concatenate(chunks), model
+
+
+def imu_outputs(model, trace: loop.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool, csv: bool = True):
+    """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files, the samples, the pose)."""
+    samples, imu_model = synthesise_imu(trace, params, rng)
+    frame = groundtruth.hinge_frame(model)
+    # The rotor's angle and rate at the IMU's own sample times (linear between 10 kHz rows).
+    full_t = trace.full_time_s
+    pose = groundtruth.imu_pose(
+        frame,
+        np.interp(samples.time_s, full_t, trace.sensor("rotor_angle")[:, 0]),
+        np.interp(samples.time_s, full_t, trace.sensor("rotor_rate")[:, 0]),
+    )
+    meta = {
+        "ideal": ideal,
+        "samples": len(samples),
+        "T_BS": frame["T_BS"],
+        "drawn_errors": imu_model.drawn_errors(),
+        "saturation": euroc.saturation_counts(samples),
+    }
+    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose, csv), samples, pose
+
+
+IMU_CHOICES = ("default", "ideal", None)  # the MAX21100 model, every error off (--ideal-imu), no IMU (--no-imu)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """What a run is, apart from its parameters: python -m twin.run's options, or twin.simulate's arguments."""
+
+    profile: str = "regular"
+    axis: str = "pitch"
+    seed: int = 0
+    duration_s: float | None = None
+    trace_rate_hz: int = 1000
+    imu: str | None = "default"
+
+    def check(self) -> None:
+        """Each one-line refusal the command line gives."""
+        ship.check_axis(self.axis)
+        if self.duration_s is not None and not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise InputError(f"--duration must be a positive number of seconds, got {self.duration_s}")
+        if isinstance(self.trace_rate_hz, bool) or not isinstance(self.trace_rate_hz, int) or self.trace_rate_hz <= 0 \
+                or CONTROL_RATE_HZ % self.trace_rate_hz:
+            raise InputError(f"--trace-rate-hz must divide {CONTROL_RATE_HZ}, got {self.trace_rate_hz}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError(f"a seed is a whole number >= 0, got {self.seed!r}")
+        if self.imu not in IMU_CHOICES:
+            raise InputError(f"imu must be one of {IMU_CHOICES}, got {self.imu!r}")
+
+    @property
+    def no_imu(self) -> bool:
+        return self.imu is None
+
+    @property
+    def ideal_imu(self) -> bool:
+        return self.imu == "ideal"
+
+
+def run_meta(opts: RunOptions, prof, trace, tracking, imu_meta, params: Params, controller_params, imu_params) -> dict:
+    """meta.json of a run (one piece or streamed)."""
+    return {
+        "source": "twin",
+        "axis": opts.axis,
+        "profile": opts.profile,
+        "seed": opts.seed,
+        "duration_s": prof.duration_s,
+        "open_loop": opts.profile == "chirp",
+        "control_rate_hz": CONTROL_RATE_HZ,
+        "trace_rate_hz": opts.trace_rate_hz,
+        "finished": trace.finished,
+        "cycles": trace.cycles,
+        "tracking": tracking,
+        "slip": {"cycles": trace.slip_cycles, "seconds": trace.slip_cycles / CONTROL_RATE_HZ},
+        "saturation": {"command_cycles": trace.saturated_cycles, "imu_samples": imu_meta and imu_meta.pop("saturation")},
+        "imu": imu_meta,
+        "profile_meta": prof.meta,
+        "params": {
+            "motor": as_dict(params.motor),
+            "mount": as_dict(params.mount),
+            "encoder": as_dict(params.encoder),
+            "controller": as_dict(controller_params),
+            "imu": as_dict(imu_params),
+        },
+        "versions": runs.versions(),
+        "git_revision": runs.git_revision(),
+    }
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What :func:`run` wrote, with the IMU's samples and pose as written (None when streamed or --no-imu),
+    and the columns of trace.csv and profile.csv (None when streamed), whether or not they were written."""
+
+    out: Path
+    trace: loop.Trace
+    meta: dict
+    imu_samples: imu.ImuSamples | None
+    pose: dict | None
+    trace_columns: dict | None = None
+    profile_columns: dict | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Piece:
+    """A run computed in one piece, before it is written: write(out) writes its run folder (runs.write_run)."""
+
+    trace: loop.Trace
+    meta: dict
+    profile_columns: dict
+    trace_columns: dict
+    samples: imu.ImuSamples | None
+    pose: dict | None
+    write_imu: Callable[[Path], None] | None
+
+    def write(self, out: Path, csv: bool = True) -> Path:
+        return runs.write_run(out, self.meta, self.profile_columns, self.trace_columns,
+                              extra_writers=[self.write_imu] if self.write_imu else [], csv=csv)
+
+
+def one_piece(opts: RunOptions, params: Params, prof: profile.MotionProfile, driver, show=None, fast="auto",
+              csv: bool = True) -> Piece:
+    """The run with every 10 kHz row kept in memory (written by Piece.write)."""
+    encoder_seed, imu_seed = np.random.SeedSequence(opts.seed).spawn(2)
+    imu_params = imu.ideal(params.imu) if opts.ideal_imu else params.imu
+    model = plant.build_model(opts.axis, params.motor, params.mount)
+    encoder = Encoder(params.encoder, np.random.default_rng(encoder_seed))
+    trace = loop.run_loop(model, driver, encoder, params.motor, CONTROL_RATE_HZ // opts.trace_rate_hz,
+                          initial_angle_rad=float(prof.angle_rad[0]), progress=show, fast=fast)
+    if show and sys.stderr.isatty():
+        print(file=sys.stderr)
+    if opts.profile == "chirp":
+        reference = np.full_like(trace.time_s, np.nan)
+        tracking = None
+    else:
+        reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
+        full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
+        tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
+    imu_meta, write_imu, samples, pose = None, None, None, None
+    if not opts.no_imu:
+        imu_meta, write_imu, samples, pose = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed),
+                                                         opts.ideal_imu, csv)
+    meta = run_meta(opts, prof, trace, tracking, imu_meta, params, params.run_controller(), imu_params)
+    trace_cols = {
+        "time_s": trace.time_s,
+        "reference_rad": reference,
+        "target_rad": trace.column("target_rad"),
+        "step_index": np.where(trace.column("step_index") < 0, np.nan, trace.column("step_index")),
+        "encoder_rad": trace.column("encoder_rad"),
+        "angle_rad": trace.column("angle_rad"),
+        "rate_rad_s": trace.column("rate_rad_s"),
+        "command": trace.column("command"),
+    }
+    return Piece(trace, meta, prof.columns(), trace_cols, samples, pose, write_imu)
+
+
+def check_table(opts: RunOptions, params: Params, source: profile.TableSource) -> None:
+    """Refuse a table this rig cannot follow; every table the controller tracks (the chirp is an open-loop command)."""
+    if opts.profile != "chirp":
+        profile.check_source_feasible(source, lambda r: plant.max_accel_rad_s2(params.motor, r), where=opts.profile)
+
+
+def make_driver(opts: RunOptions, params: Params, source: profile.TableSource, prof: profile.MotionProfile | None):
+    """The sequence controller on the whole table prof, or (prof None: streamed) on its first window; or the chirp's command."""
+    controller_params = params.run_controller()
+    if opts.profile == "chirp":
+        t = np.arange(int(round(source.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
+        return loop.CommandPlayback(chirp_command(t, duration_s=source.duration_s), controller_params.command_limit)
+    if prof is None:  # the first window; stream.write_streamed slides it along
+        return SequenceController(controller_params, source.rows(0, stream.WINDOW_STEPS).angle_rad, n_steps=source.n_rows)
+    return SequenceController(controller_params, prof.angle_rad)
+
+
+def execute(opts: RunOptions, params: Params, out: str | Path | None = None, csv: bool = True, stream_run: bool = False,
+            quiet: bool = True, fast="auto", on_start: Callable[[], None] | None = None) -> RunResult:
+    """A run of these options and parameters, written to out (default runs/PROFILE_AXIS_sSEED): python -m twin.run's work.
+
+    Every refusal (the output, the free space, the table) comes before any
+    work; on_start is called once they have passed, as the simulation starts.
+    A run longer than stream.STREAM_ABOVE_S, or any with stream_run, is
+    streamed to disk with bounded memory.
+    """
+    opts.check()
+    source = build_source_of(opts.profile, opts.axis, opts.duration_s, opts.seed, params)
+    streamed = stream_run or source.duration_s > stream.STREAM_ABOVE_S
+    name = Path(opts.profile).stem if opts.profile not in NAMED_PROFILES else opts.profile
+    out = check_out(Path(out) if out else Path("runs") / f"{name}_{opts.axis}_s{opts.seed}")  # before any work
+    check_space(out, runs.run_bytes(source.duration_s, opts.trace_rate_hz, not opts.no_imu), f"a {source.duration_s:g} s run")
+    check_table(opts, params, source)
+    if on_start is not None:
+        on_start()
+    show = None if quiet else loop.progress_printer("twin.run", time.perf_counter())
+    prof = None if streamed else source.whole()  # streamed, the table is computed a window at a time (twin/runfolder/stream.py)
+    driver = make_driver(opts, params, source, prof)
+    if not streamed:
+        piece = one_piece(opts, params, prof, driver, show, fast, csv)
+        piece.write(out, csv)
+        return RunResult(out, piece.trace, piece.meta, piece.samples, piece.pose, piece.trace_columns, piece.profile_columns)
+    # Long runs: each second written as it is simulated (twin/runfolder/stream.py), so memory stays bounded.
+    encoder_seed, imu_seed = np.random.SeedSequence(opts.seed).spawn(2)
+    imu_params = imu.ideal(params.imu) if opts.ideal_imu else params.imu
+    model = plant.build_model(opts.axis, params.motor, params.mount)
+    encoder = Encoder(params.encoder, np.random.default_rng(encoder_seed))
+    with atomic_dir(out) as tmp:
+        trace, tracking, imu_meta = stream.write_streamed(
+            tmp, model, driver, encoder, params.motor, CONTROL_RATE_HZ // opts.trace_rate_hz,
+            float(source.rows(0, 1).angle_rad[0]), source, None if opts.no_imu else imu_params,
+            np.random.default_rng(imu_seed), opts.ideal_imu, CONTROL_RATE_HZ, show, fast)
+        meta = run_meta(opts, source, trace, tracking, imu_meta, params, params.run_controller(), imu_params)
+        stream.write_profile(tmp / "profile.csv", source)
+        csvio.write_json(tmp / "meta.json", meta)
+    if show and sys.stderr.isatty():
+        print(file=sys.stderr)
+    return RunResult(out, trace, meta, None, None)

@@ -1,0 +1,155 @@
+"""Robustness of the closed loop to the rig's disturbances: friction, cogging, encoder noise and INL.
+
+The paper's rig followed its four profiles within MAXE < 0.012 rad with
+whatever friction, cogging and encoder noise its GBM5108 and AS5048A have
+(Table III). This module maps the twin's MAXE, MAE, RMSE and schedule slip
+over a grid of those disturbances, for the four paper profiles and the
+irregular profile's seeds (both axes): the yardstick every fidelity decision
+is judged by (docs/fidelity.md). Numerics only: each case is one closed-loop
+run (compiled loop, no IMU, no files); twin/robustness.py is the command.
+
+A case's errors are the true rotor angle against the profile on the clock,
+as in twin.run, so a schedule that slips shows up in MAXE as well.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from concurrent.futures import ProcessPoolExecutor
+from typing import Callable, Iterable
+
+import numpy as np
+
+from twin.rig import loop, metrics, plant
+from twin.rig.controller import CONTROL_RATE_HZ, ControllerParams, SequenceController, load_controller
+from twin.rig.encoder import Encoder, EncoderParams, load_encoder
+
+# The paper's bound (section VI, Table III: "MAXE ... less than 0.012 radians in all motion profiles").
+PAPER_MAXE_RAD = 0.012
+# The issue's acceptance for a rig that still follows: slip under 20 ms (two table steps).
+SLIP_LIMIT_S = 0.020
+
+
+@dataclasses.dataclass(frozen=True)
+class Disturbance:
+    """What the ideal plant lacks: dry friction, cogging (amplitude, phase), encoder noise and INL."""
+
+    friction_n_m: float = 0.0
+    cogging_n_m: float = 0.0
+    cogging_phase_rad: float = 0.0
+    encoder_noise_rad: float = 0.0
+    inl_rad: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One profile: axis, wave ('regular' or 'irregular') and seed (the irregular phases, the encoder's noise)."""
+
+    axis: str
+    wave: str
+    seed: int = 0
+
+
+def paper_cases(irregular_seeds: Iterable[int] = range(10)) -> list[Case]:
+    """The paper's four profiles (seed 0) and the irregular profile's other seeds, pitch and roll."""
+    cases = [Case(axis, "regular") for axis in plant.AXES]
+    cases += [Case(axis, "irregular", s) for axis in plant.AXES for s in irregular_seeds]
+    return cases
+
+
+def grid(friction_n_m: Iterable[float], cogging_n_m: Iterable[float], cogging_phase_rad: Iterable[float],
+         encoder_noise_rad: Iterable[float], inl_rad: Iterable[float] = (0.0,)) -> list[Disturbance]:
+    """Every combination; a cogging of 0 is taken once, not once per phase."""
+    out = []
+    phases = tuple(cogging_phase_rad)
+    for f, c, n, i in itertools.product(friction_n_m, cogging_n_m, encoder_noise_rad, inl_rad):
+        for ph in (phases if c > 0 else phases[:1]):
+            out.append(Disturbance(f, c, ph, n, i))
+    return out
+
+
+def disturbed(motor: plant.MotorParams, encoder: EncoderParams, d: Disturbance) -> tuple[plant.MotorParams, EncoderParams]:
+    """The motor and encoder with d added to what they already have (friction and cogging replace, as on a rig)."""
+    motor = dataclasses.replace(motor, coulomb_friction_n_m=d.friction_n_m, cogging_amplitude_n_m=d.cogging_n_m,
+                                cogging_phase_rad=d.cogging_phase_rad)
+    encoder = dataclasses.replace(encoder, noise_rms_rad=d.encoder_noise_rad, inl_amplitude_rad=d.inl_rad)
+    return motor, encoder
+
+
+def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
+                encoder: EncoderParams | None = None, controller: ControllerParams | None = None,
+                encoder_seed: int | None = None) -> tuple[loop.Trace, np.ndarray]:
+    """One closed-loop run of case under d: the loop's trace and the reference at every control cycle.
+
+    encoder_seed: the run seed whose encoder stream to use (default case.seed, as twin.run does).
+    """
+    from twin.sea.profile import build_profile
+
+    motor, enc_params = disturbed(motor or plant.load_motor(), encoder or load_encoder(), d)
+    controller = controller or load_controller(command_limit=plant.command_limit(motor))
+    prof = build_profile(case.wave, case.axis, None, case.seed)
+    model = plant.build_model(case.axis, motor, mount or plant.load_mount())
+    # The encoder's stream of twin.run for this seed (twin/run.py spawns the same two).
+    stream, _ = np.random.SeedSequence(case.seed if encoder_seed is None else encoder_seed).spawn(2)
+    trace = loop.run_loop(model, SequenceController(controller, prof.angle_rad), Encoder(enc_params, np.random.default_rng(stream)),
+                          motor, trace_every=100, initial_angle_rad=float(prof.angle_rad[0]), fast="auto")
+    return trace, np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
+
+
+def track(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
+          encoder: EncoderParams | None = None, controller: ControllerParams | None = None) -> dict:
+    """One closed-loop run of case under d: Table III metrics, slip and whether it finished."""
+    trace, reference = closed_loop(case, d, motor, mount, encoder, controller)
+    m = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - reference)
+    return {**m, "slip_s": trace.slip_cycles / CONTROL_RATE_HZ, "finished": bool(trace.finished)}
+
+
+def _one(job):
+    case, d, kwargs = job
+    return track(case, d, **kwargs)
+
+
+def study(cases: list[Case], disturbances: list[Disturbance], workers: int = 1,
+          progress: Callable[[int, int], None] | None = None, **params) -> list[dict]:
+    """Every case under every disturbance: one record each (the case, the disturbance, the metrics), in grid order.
+
+    params: motor, mount, encoder, controller (the base the disturbances are added to).
+    """
+    jobs = [(c, d, params) for d in disturbances for c in cases]
+    rows = []
+    if workers <= 1:
+        results = map(_one, jobs)
+    else:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        results = pool.map(_one, jobs, chunksize=4)
+    try:
+        for k, ((c, d, _), r) in enumerate(zip(jobs, results), 1):
+            rows.append({**dataclasses.asdict(c), **dataclasses.asdict(d), **r})
+            if progress is not None:
+                progress(k, len(jobs))
+    finally:
+        if workers > 1:
+            pool.shutdown(cancel_futures=True)
+    return rows
+
+
+def holds(row: dict) -> bool:
+    """The rig still follows: MAXE under the paper's bound, slip under two steps, and finished."""
+    return row["maxe_rad"] < PAPER_MAXE_RAD and row["slip_s"] < SLIP_LIMIT_S and row["finished"]
+
+
+def worst_by_disturbance(rows: list[dict]) -> list[dict]:
+    """Per (friction, cogging, noise, INL), the worst over profiles and cogging phases."""
+    keys = ("friction_n_m", "cogging_n_m", "encoder_noise_rad", "inl_rad")
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+    out = []
+    for key, rs in groups.items():
+        worst = max(rs, key=lambda r: r["maxe_rad"])
+        out.append({**dict(zip(keys, key)), "cases": len(rs), "held": sum(holds(r) for r in rs),
+                    "maxe_rad": worst["maxe_rad"], "worst_case": f"{worst['axis']} {worst['wave']} s{worst['seed']}",
+                    "mae_rad": max(r["mae_rad"] for r in rs), "rmse_rad": max(r["rmse_rad"] for r in rs),
+                    "slip_s": max(r["slip_s"] for r in rs)})
+    return out

@@ -1,0 +1,88 @@
+"""The rig's friction from the paper's Table III: fitted on the pitch rows, the roll rows predicted.
+
+No datasheet gives the GBM5108's Coulomb friction, yet it is what most
+separates the twin's ideal plant from the paper's hardware (Table III: the
+frictionless twin's errors are about 60 % of the rig's). Table III is an
+ensemble average of 50 repeated runs of each profile. This module runs that
+ensemble on the twin (the same profile each time, the encoder noise's seed
+varying, as twin.paper does) for a given friction, and fits the friction
+that brings the twin's two pitch rows (MAE, MAXE, RMSE of regular and
+irregular waves) closest to the paper's, in the least squares of the log
+ratios (every metric counts alike whatever its size). The roll rows are not
+used by the fit: the twin's roll rows at the fitted friction are its
+prediction of them. Numerics only; `python -m twin.table3_fit` is the command.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from twin.rig import metrics
+from twin.validation.robustness import Case, Disturbance, closed_loop
+
+# Table III of the paper: hardware, ensemble average of 50 runs, rad.
+PAPER_TABLE_III = {
+    ("regular", "pitch"): {"mae_rad": 0.0036, "maxe_rad": 0.0110, "rmse_rad": 0.0042},
+    ("regular", "roll"): {"mae_rad": 0.0029, "maxe_rad": 0.0091, "rmse_rad": 0.0034},
+    ("irregular", "pitch"): {"mae_rad": 0.0038, "maxe_rad": 0.0112, "rmse_rad": 0.0044},
+    ("irregular", "roll"): {"mae_rad": 0.0037, "maxe_rad": 0.0118, "rmse_rad": 0.0043},
+}
+PROFILES = [("regular", "pitch"), ("regular", "roll"), ("irregular", "pitch"), ("irregular", "roll")]
+FIT_ROWS = [("regular", "pitch"), ("irregular", "pitch")]
+METRICS = ("mae_rad", "maxe_rad", "rmse_rad")
+# The rig's other disturbances while its friction is fitted. Table III cannot
+# fix them: its ensemble average averages the encoder noise out, and three
+# error figures per profile do not tell cogging from friction. Assumptions, each a
+# candidate default (docs/fidelity.md): encoder noise 0.5 mrad rms, half the
+# AS5048A datasheet's 0.06 deg bound (a reading jittering over its last 3 bits,
+# as users report, is 8 counts peak to peak, 1.3 counts rms at 6 sigma);
+# cogging 0.5 mN m, 0.1 % of the 0.44 N m stall torque (no figure published
+# for a gimbal motor; 24N22P cogs at the high lcm 264, a low-cogging design).
+ENCODER_NOISE_RAD = 5.0e-4
+COGGING_N_M = 5.0e-4
+
+
+def _repeat(job) -> tuple[np.ndarray, np.ndarray]:
+    """One repeat: the true rotor angle and the reference at every control cycle (the encoder noise's stream from `seed`)."""
+    wave, axis, seed, friction_n_m = job
+    # The same table (seed 0's) in every repeat, as on the rig; only the encoder's stream varies.
+    d = Disturbance(friction_n_m, COGGING_N_M, 0.0, ENCODER_NOISE_RAD)
+    trace, reference = closed_loop(Case(axis, wave, 0), d, encoder_seed=seed)
+    return trace.sensor("rotor_angle")[:, 0], reference
+
+
+def ensemble_rows(friction_n_m: float, profiles=PROFILES, repeats: int = 10, pool: ProcessPoolExecutor | None = None) -> dict:
+    """Table III of the twin at this friction: MAE, MAXE, RMSE of the ensemble average of `repeats` runs per profile."""
+    jobs = [(w, a, s, friction_n_m) for w, a in profiles for s in range(repeats)]
+    runs = list(pool.map(_repeat, jobs) if pool is not None else map(_repeat, jobs))
+    rows = {}
+    for k, key in enumerate(profiles):
+        group = runs[k * repeats:(k + 1) * repeats]
+        n = min(len(angle) for angle, _ in group)  # a run that slipped is longer
+        rows[key] = metrics.tracking(np.mean([angle[:n] for angle, _ in group], axis=0) - group[0][1][:n])
+    return rows
+
+
+def misfit(rows: dict, target: dict = PAPER_TABLE_III, keys=FIT_ROWS) -> float:
+    """Sum over the rows and metrics of log(twin / target) squared."""
+    return float(sum(np.log(rows[k][m] / target[k][m]) ** 2 for k in keys for m in METRICS))
+
+
+def fit_friction(candidates_n_m, repeats: int = 10, workers: int = 1, progress=None, target: dict = PAPER_TABLE_III) -> dict:
+    """The candidate friction with the least misfit on the pitch rows of target, the scan, and the roll rows it predicts."""
+    scan = []
+    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        for f in candidates_n_m:
+            rows = ensemble_rows(float(f), FIT_ROWS, repeats, pool)
+            scan.append({"friction_n_m": float(f), "misfit": misfit(rows, target), "rows": rows})
+            if progress is not None:
+                progress(scan[-1])
+        best = min(scan, key=lambda r: r["misfit"])
+        predicted = ensemble_rows(best["friction_n_m"], [k for k in PROFILES if k not in FIT_ROWS], repeats, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return {"friction_n_m": best["friction_n_m"], "scan": scan, "fitted": best["rows"], "predicted": predicted}

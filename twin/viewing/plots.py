@@ -1,0 +1,225 @@
+"""Figures (PNG, matplotlib with the Agg backend). Imported only by commands that draw."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from twin.cli import atomic_file  # noqa: E402
+
+
+def save(fig, path: str | Path, dpi: int = 120) -> None:
+    """Write a figure atomically (a killed process leaves no half-written PNG)."""
+    with atomic_file(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=dpi)
+    plt.close(fig)
+
+
+def ship_motion_figure(profiles: dict, wave: str):
+    """Pitch and roll responses (and heave) like the paper's Fig. 4 (regular) / Fig. 5 (irregular)."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    names = {"pitch": r"pitch $\theta_p$", "roll": r"roll $\varphi_r$"}
+    for ax, axis in zip(axes, ("pitch", "roll")):
+        p = profiles[axis]
+        ax.plot(p.time_s, p.angle_rad, color="tab:blue", label=f"{names[axis]} [rad]")
+        ax.set_ylabel("angle [rad]")
+        ax.grid(True, alpha=0.3)
+        if p.heave_m is not None:
+            twin_ax = ax.twinx()
+            twin_ax.plot(p.time_s, p.heave_m, color="tab:orange", alpha=0.6, lw=0.9, label="heave [m]")
+            twin_ax.set_ylabel("heave [m]", color="tab:orange")
+        ax.set_title(f"{axis}, {wave} wave input")
+        ax.legend(loc="upper left")
+    axes[-1].set_xlabel("time [s]")
+    seed = profiles["pitch"].meta.get("seed")
+    fig.suptitle(f"Ship model response, {wave} waves" + (f" (seed {seed})" if seed is not None else ""))
+    fig.tight_layout()
+    return fig
+
+
+def profile_figure(profile, title: str):
+    """A resampled user profile: angle, rate and acceleration of the 10 ms table."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+    for ax, (values, label) in zip(
+        axes,
+        ((profile.angle_rad, "angle [rad]"), (profile.rate_rad_s, "rate [rad/s]"), (profile.accel_rad_s2, "accel [rad/s$^2$]")),
+    ):
+        ax.plot(profile.time_s, values, lw=1.0)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Motion profile from {title} (10 ms table)")
+    fig.tight_layout()
+    return fig
+
+
+def gain_table_figure(table: dict):
+    """Kp and Ki against speed, like the paper's Fig. 8."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    v = table["speeds_rad_s"]
+    axes[0].plot(v, table["kp_per_rad"], "o-", ms=4)
+    axes[0].set_ylabel("$K_p$ [command/rad]")
+    axes[1].plot(v, table["ki_per_rad_s"], "o-", ms=4, color="tab:red")
+    axes[1].set_ylabel("$K_i$ [command/(rad s)]")
+    axes[1].set_xlabel("speed [rad/s]")
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle("Velocity-scheduled PI gains (20 points, 0.05-15 rad/s)")
+    fig.tight_layout()
+    return fig
+
+
+def complementary_figure(table: dict, speeds=(0.05, 7.5, 15.0)):
+    """|T(jw)| and its phase at three speeds, like the paper's Fig. 9."""
+    import numpy as np
+
+    from twin.rig import tuning
+
+    f_hz = np.geomspace(0.1, 1000, 800)
+    fig, (mag_ax, ph_ax) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for speed in speeds:
+        kp = float(np.interp(speed, table["speeds_rad_s"], table["kp_per_rad"]))
+        ki = float(np.interp(speed, table["speeds_rad_s"], table["ki_per_rad_s"]))
+        t = tuning.complementary_sensitivity(kp, ki, 2 * np.pi * f_hz)
+        bw = tuning.bandwidth_hz(kp, ki)
+        mag_ax.semilogx(f_hz, 20 * np.log10(np.abs(t)), label=f"{speed:g} rad/s (bandwidth {bw:.0f} Hz)")
+        ph_ax.semilogx(f_hz, np.degrees(np.unwrap(np.angle(t))))
+    mag_ax.axhline(-3, color="grey", ls=":", lw=0.8)
+    mag_ax.set_ylabel("|T| [dB]")
+    mag_ax.set_ylim(-40, 10)
+    mag_ax.legend()
+    ph_ax.set_ylabel("phase [deg]")
+    ph_ax.set_xlabel("frequency [Hz]")
+    for ax in (mag_ax, ph_ax):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle("Complementary sensitivity of the PI loop on eq. (16)")
+    fig.tight_layout()
+    return fig
+
+
+def tracking_figure(runs: list[dict], title: str):
+    """Reference and rotor angle, and their difference, per run, like the paper's Figs. 10 and 11.
+
+    Each run is a dict with label, time_s, reference_rad, angle_rad.
+    """
+    import numpy as np
+
+    fig, axes = plt.subplots(2, len(runs), figsize=(5.5 * len(runs), 6), sharex=True, squeeze=False)
+    for j, r in enumerate(runs):
+        top, bottom = axes[0, j], axes[1, j]
+        top.plot(r["time_s"], r["reference_rad"], "r--", lw=1.2, label="reference")
+        top.plot(r["time_s"], r["angle_rad"], "g-", lw=0.9, label="twin output")
+        top.set_title(r["label"])
+        top.set_ylabel("angle [rad]")
+        top.legend(loc="upper right")
+        err = np.asarray(r["angle_rad"]) - np.asarray(r["reference_rad"])
+        bottom.plot(r["time_s"], err, lw=0.6)
+        bottom.set_ylabel("error [rad]")
+        bottom.set_xlabel("time [s]")
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def imu_figure(runs: list[dict], title: str):
+    """Gyro and accelerometer outputs per run, like the paper's Fig. 12.
+
+    Each run: label, axis ('pitch' or 'roll'), time_s, gyro_rad_s (M, 3),
+    accel_m_s2 (M, 3), gyro_limit_rad_s. Shown: the gyro axis along the motor
+    axis (pitch: y, roll: x) and the two accelerometer axes in the plane of
+    rotation (pitch: x and z, roll: y and z).
+    """
+    import numpy as np
+
+    fig, axes = plt.subplots(3, len(runs), figsize=(4.6 * len(runs), 7.5), sharex="col", squeeze=False)
+    for j, r in enumerate(runs):
+        g_axis, a_axes = (1, (0, 2)) if r["axis"] == "pitch" else (0, (1, 2))
+        t = r["time_s"]
+        ax = axes[0, j]
+        ax.plot(t, np.degrees(r["gyro_rad_s"][:, g_axis]), lw=0.6)
+        lim = np.degrees(r["gyro_limit_rad_s"])
+        ax.axhline(lim, color="r", ls=":", lw=0.8)
+        ax.axhline(-lim, color="r", ls=":", lw=0.8)
+        ax.set_ylim(-1.1 * max(lim, 1.0), 1.1 * max(lim, 1.0)) if np.max(np.abs(r["gyro_rad_s"][:, g_axis])) > 0.5 * r["gyro_limit_rad_s"] else None
+        ax.set_ylabel(f"gyro {'xyz'[g_axis]} [deg/s]")
+        ax.set_title(r["label"])
+        for row, a in zip((1, 2), a_axes):
+            axes[row, j].plot(t, r["accel_m_s2"][:, a], lw=0.6, color="tab:green")
+            axes[row, j].set_ylabel(f"accel {'xyz'[a]} [m/s$^2$]")
+        axes[2, j].set_xlabel("time [s]")
+        for ax in axes[:, j]:
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def bandwidth_figure(runs: list[dict], window_s: tuple[float, float], title: str):
+    """Tangential accelerometer output of twin runs at several bandwidth settings, over a short window.
+
+    Each run: label, time_s, accel_m_s2 (M, 3), axis, truth_t, truth (the ideal run's same axis).
+    """
+
+    fig, (ax, ax_mean) = plt.subplots(2, 1, figsize=(10, 7), gridspec_kw={"height_ratios": [2, 1]})
+    for r in runs:
+        a = 0 if r["axis"] == "pitch" else 1
+        keep = (r["time_s"] >= window_s[0]) & (r["time_s"] <= window_s[1])
+        ax.step(r["time_s"][keep] * 1e3, r["accel_m_s2"][keep, a], where="post", lw=1.0, label=r["label"])
+    if runs and "truth_t" in runs[0]:
+        r = runs[0]
+        keep = (r["truth_t"] >= window_s[0]) & (r["truth_t"] <= window_s[1])
+        ax.plot(r["truth_t"][keep] * 1e3, r["truth"][keep], color="grey", lw=0.8, label="MuJoCo accelerometer, 10 kHz")
+    ax.set_xlabel("time [ms]")
+    ax.set_ylabel("tangential specific force [m/s$^2$]")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(True, alpha=0.3)
+    labels = [r["label"] for r in runs]
+    ripple = [r["ripple_m_s2"] for r in runs]
+    ax_mean.bar(range(len(runs)), ripple, color=[f"C{i}" for i in range(len(runs))])
+    ax_mean.set_xticks(range(len(runs)), labels, fontsize=8)
+    ax_mean.set_yscale("log")
+    ax_mean.set_ylabel("staircase ripple in the\n1 kHz output, rms [m/s$^2$]")
+    ax_mean.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def robustness_figure(worst: list[dict], title: str):
+    """Worst MAXE over profiles and cogging phases, as maps over friction x cogging, one per encoder noise (twin.validation.robustness)."""
+    import numpy as np
+    from matplotlib.colors import LogNorm
+
+    noises = sorted({w["encoder_noise_rad"] for w in worst})
+    fr = sorted({w["friction_n_m"] for w in worst})
+    cg = sorted({w["cogging_n_m"] for w in worst})
+    fig, axes = plt.subplots(1, len(noises), figsize=(4.2 * len(noises) + 1.2, 3.8), squeeze=False)
+    norm = LogNorm(vmin=1e-3, vmax=1.0)
+    for ax, n in zip(axes[0], noises):
+        grid = np.full((len(cg), len(fr)), np.nan)
+        notes = {}
+        for w in worst:
+            if w["encoder_noise_rad"] == n and w["inl_rad"] == worst[0]["inl_rad"]:
+                i, j = cg.index(w["cogging_n_m"]), fr.index(w["friction_n_m"])
+                grid[i, j] = w["maxe_rad"]
+                notes[i, j] = f"{w['maxe_rad']:.3f}\n{w['held']}/{w['cases']}\n{w['slip_s'] * 1e3:.0f} ms"
+        im = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", norm=norm, aspect="auto")
+        for (i, j), text in notes.items():
+            ax.text(j, i, text, ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(fr)), [f"{f * 1e3:g}" for f in fr])
+        ax.set_yticks(range(len(cg)), [f"{c * 1e3:g}" for c in cg])
+        ax.set_xlabel("Coulomb friction [mN m]")
+        ax.set_ylabel("cogging amplitude [mN m]")
+        ax.set_title(f"encoder noise {n * 1e3:g} mrad rms")
+    bar = fig.colorbar(im, ax=axes[0].tolist(), label="worst MAXE [rad]")
+    bar.ax.axhline(0.012, color="k", lw=1.5)  # the paper's bound (Table III: MAXE < 0.012 rad)
+    bar.ax.text(1.6, 0.012, " 0.012", va="center", fontsize=7, transform=bar.ax.get_yaxis_transform())
+    fig.suptitle(f"{title}: worst MAXE, runs holding (MAXE < 0.012 rad, slip < 20 ms), worst slip", fontsize=10)
+    return fig
