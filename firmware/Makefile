@@ -24,7 +24,7 @@ BUILD := build
 GEN := $(BUILD)/gen/twin_params.h
 PARAM_SOURCES := $(addprefix $(REPO)/assets/params/,controller.toml gains.toml motor.toml encoder.toml imu.toml)
 GEN_DEPS := $(REPO)/tools/gen_firmware_params.py $(PARAM_SOURCES) \
-            $(addprefix $(REPO)/twin/,rig/controller.py rig/plant.py rig/encoder.py sensor/imu.py params.py)
+            $(addprefix $(REPO)/twin/,rig/controller.py rig/plant.py rig/encoder.py sensor/imu_config.py params.py)
 
 # The portable core: no hardware access; built for the host (tests, replay) and the target.
 CORE_SRC := core/sequence_controller.c core/as5048a.c core/commutation.c core/max21100.c \

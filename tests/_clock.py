@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.hardware import capture
+
+from twin.hardware import linkstats
 
 
 def drift_bound_ppm(run: Path, record: Path, true_drift_ppm: float) -> float:
@@ -31,10 +32,10 @@ def drift_bound_ppm(run: Path, record: Path, true_drift_ppm: float) -> float:
     with open(record, newline="") as f:
         due_s = {int(r["tick"]): float(r["due_s"]) for r in csv.DictReader(f) if r["due_s"] and r["fault"] == "none"}
     ticks = sorted(set(arrival_s) & set(due_s))
-    assert len(ticks) > 2 * capture.DRIFT_WINDOWS, "too few frames captured to bound the drift"
+    assert len(ticks) > 2 * linkstats.DRIFT_WINDOWS, "too few frames captured to bound the drift"
     host = np.array([arrival_s[k] for k in ticks])
     late = host - np.array([due_s[k] for k in ticks])
-    edges = np.linspace(host[0], host[-1], capture.DRIFT_WINDOWS + 1)
+    edges = np.linspace(host[0], host[-1], linkstats.DRIFT_WINDOWS + 1)
     width = edges[1] - edges[0]
     floors = [late[(host >= lo) & (host <= hi)].min() for lo, hi in zip(edges[:-1], edges[1:]) if ((host >= lo) & (host <= hi)).any()]
     spread = max(floors) - late.min() + abs(true_drift_ppm) * 1e-6 * width

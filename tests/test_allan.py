@@ -17,13 +17,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.sensor import allan, imu
+from twin.sensor import allan, imu, imu_config
+
+from twin.runfolder import euroc
 from twin.cli import run_main
 from twin.errors import InputError
 
 REPO = Path(__file__).resolve().parent.parent
 TOOL = ["-m", "twin.allan"]  # the command, as a user runs it
-G0 = imu.STANDARD_GRAVITY_M_S2
+G0 = imu_config.STANDARD_GRAVITY_M_S2
 
 # Different on every axis, so that a mixed-up axis shows.
 GYRO_N = (1.2e-4, 1.0e-4, 1.5e-4)  # rad/s/sqrt(Hz)
@@ -38,16 +40,16 @@ def load_tool():
     return allan
 
 
-def noise_params(odr_hz: float) -> imu.ImuParams:
-    base = imu.load_imu()
+def noise_params(odr_hz: float) -> imu_config.ImuParams:
+    base = imu_config.load_imu()
     return dataclasses.replace(
-        imu.ideal(base), quantization_enabled=True, lowpass_enabled=True, odr_hz=odr_hz,
+        imu_config.ideal(base), quantization_enabled=True, lowpass_enabled=True, odr_hz=odr_hz,
         accel_bandwidth_hz=odr_hz / 48,
         gyro_noise_density_rad_s_rthz=GYRO_N, gyro_random_walk_rad_s2_rthz=GYRO_K,
         accel_noise_density_m_s2_rthz=ACCEL_N, accel_random_walk_m_s3_rthz=ACCEL_K)
 
 
-def static_log(params: imu.ImuParams, seconds: float, seed: int, input_rate_hz: float) -> imu.ImuSamples:
+def static_log(params: imu_config.ImuParams, seconds: float, seed: int, input_rate_hz: float) -> imu.ImuSamples:
     model = imu.Max21100(params, np.random.default_rng(seed), input_rate_hz=input_rate_hz)
     n = int(round(seconds * input_rate_hz))
     chunk = int(600 * input_rate_hz)  # streamed in 10-minute chunks, as a long run would be
@@ -122,9 +124,9 @@ def test_overlapping_estimator_by_its_definition():
 
 
 def test_gauss_markov_bias_of_the_model_has_the_analytic_allan_deviation():
-    base = imu.load_imu()
+    base = imu_config.load_imu()
     sigma, corr = 2.0e-3, 0.5
-    p = dataclasses.replace(imu.ideal(base), gyro_bias_sigma_rad_s=(sigma,) * 3,
+    p = dataclasses.replace(imu_config.ideal(base), gyro_bias_sigma_rad_s=(sigma,) * 3,
                             gyro_bias_correlation_time_s=(corr, 2 * corr, 4 * corr))
     s = static_log(p, 400.0, seed=3, input_rate_hz=1000.0)
     b = s.gyro_bias_rad_s
@@ -147,7 +149,7 @@ def write_run(folder: Path, samples: imu.ImuSamples) -> Path:
     """mav0/imu0/data.csv as the run folder contract has it (values written with repr)."""
     imu_dir = folder / "mav0" / "imu0"
     imu_dir.mkdir(parents=True)
-    rows = [imu.EUROC_IMU_HEADER]
+    rows = [euroc.EUROC_IMU_HEADER]
     for ns, w, a in zip(samples.timestamps_ns(), samples.gyro_rad_s, samples.accel_m_s2):
         rows.append(f"{ns}," + ",".join(repr(float(v)) for v in (*w, *a)))
     (imu_dir / "data.csv").write_text("\n".join(rows) + "\n")
@@ -171,12 +173,12 @@ def test_command_writes_figures_plot_and_a_loadable_parameter_file(static_run, c
     for name in ("allan.csv", "allan_fit.csv", "allan.png", "imu_fitted.toml"):
         assert (out / name).is_file(), name
     assert (out / "allan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    fitted = imu.load_imu(out / "imu_fitted.toml")
+    fitted = imu_config.load_imu(out / "imu_fitted.toml")
     for got, want in zip(fitted.gyro_noise_density_rad_s_rthz + fitted.accel_noise_density_m_s2_rthz,
                          GYRO_N + ACCEL_N):
         assert got == pytest.approx(want, rel=0.10)
     # Everything that is not a noise term comes from the base file.
-    base = imu.load_imu()
+    base = imu_config.load_imu()
     assert fitted.gyro_turn_on_bias_sigma_rad_s == base.gyro_turn_on_bias_sigma_rad_s
     assert fitted.gyro_range_dps == base.gyro_range_dps and fitted.odr_hz == 1000.0
     text = (out / "imu_fitted.toml").read_text()

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.runfolder import rundata
 from twin.validation import calibrate, identify, synthetic
 from twin import run as twin_run
@@ -46,7 +46,7 @@ def hw(tmp_path_factory):
     # One SYNTHETIC rig with every perturbation at once.
     motor_k = _edited(default_path("motor"), root / "motor_k.toml", "torque_constant_n_m_a", repr(base.torque_constant_n_m_a * K_FACTOR))
     motor_kf = _edited(motor_k, root / "motor_kf.toml", "coulomb_friction_n_m", repr(FRICTION_N_M))
-    noise = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    noise = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     imu_n = _edited(default_path("imu"), root / "imu_n.toml", "gyro_noise_density_rad_s_rthz", f"[{noise!r}, {noise!r}, {noise!r}]")
     pert = {"torque_constant": K_FACTOR, "coulomb_friction_n_m": FRICTION_N_M, "gyro_noise": GYRO_NOISE_FACTOR}
     runs = {}
@@ -182,11 +182,11 @@ def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsy
                                    "--replicas", "4", "--out", str(out)])
     assert code == 0
     motor = plant.load_motor(out / "motor.toml")  # twin.run takes the files back
-    fitted_imu = imu.load_imu(out / "imu.toml")
+    fitted_imu = imu_config.load_imu(out / "imu.toml")
     base = plant.load_motor()
     assert motor.torque_constant_n_m_a == pytest.approx(base.torque_constant_n_m_a * K_FACTOR, rel=0.10)  # issue 8: 10 %
     assert motor.coulomb_friction_n_m == pytest.approx(FRICTION_N_M, rel=0.10)
-    expected = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    expected = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     assert all(v == pytest.approx(expected, rel=0.10) for v in fitted_imu.gyro_noise_density_rad_s_rthz)
     summary = json.loads((out / "calibration.json").read_text())
     assert summary["synthetic"]

@@ -21,6 +21,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from twin.hardware import capture, upload, virtual_device
+
+from twin.hardware import linkstats
+
+from twin.hardware import capfile
 from twin.hardware import protocol as P
 from twin.cli import run_main
 from twin.errors import InputError
@@ -91,12 +95,12 @@ def real_capture(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("bit", [0, 13, 31])  # the length's lowest bit (a 1-byte shift), a middle one, the highest
 def test_flipped_length_bit_loses_only_that_record(real_capture, tmp_path, capsys, bit):
     blob = real_capture.read_bytes()
-    clean = capture.read_capture(real_capture)
+    clean = capfile.read_capture(real_capture)
     assert clean.format == "TWINCAP2" and clean.damaged == [] and clean.cut_bytes == 0
     spans = record_spans(blob)
     assert len(spans) == len(clean.records)
     # A record of received bytes in the middle of the telemetry, holding several frames.
-    rx = [i for i, (d, _, data) in enumerate(clean.records) if d == capture.DIR_RX and len(data) > 200]
+    rx = [i for i, (d, _, data) in enumerate(clean.records) if d == capfile.DIR_RX and len(data) > 200]
     k = rx[len(rx) // 2]
     start, end = spans[k]
     damaged = bytearray(blob)
@@ -112,7 +116,7 @@ def test_flipped_length_bit_loses_only_that_record(real_capture, tmp_path, capsy
     # The frames lost are those whose bytes touch record k in the stream received.
     stream, at, k_from, k_to = b"", 0, 0, 0
     for i, (d, _, data) in enumerate(clean.records):
-        if d == capture.DIR_RX:
+        if d == capfile.DIR_RX:
             if i == k:
                 k_from, k_to = at, at + len(data)
             stream += data
@@ -141,10 +145,10 @@ def test_flipped_length_bit_loses_only_that_record(real_capture, tmp_path, capsy
 
 
 def test_twincap1_capture_still_converts(real_capture, tmp_path, capsys):
-    clean = capture.read_capture(real_capture)
+    clean = capfile.read_capture(real_capture)
     old = tmp_path / "old.cap"
     old.write_bytes(v1_file(clean.header, clean.records))
-    assert capture.read_raw(old) == (clean.header, clean.records, 0)
+    assert capfile.read_raw(old) == (clean.header, clean.records, 0)
     code, err, meta = convert(old, tmp_path / "old", capsys)
     assert code == 0 and err == ""
     code_new, _, meta_new = convert(real_capture, tmp_path / "new", capsys)
@@ -154,7 +158,7 @@ def test_twincap1_capture_still_converts(real_capture, tmp_path, capsys):
     # Cut short mid-record, as a killed process leaves it: the bytes it has are kept, as before.
     cut = v1_file(clean.header, clean.records)[:-5]
     old.write_bytes(cut)
-    header, records, cut_bytes = capture.read_raw(old)
+    header, records, cut_bytes = capfile.read_raw(old)
     assert cut_bytes == 5 and records[-1][2] == clean.records[-1][2][:-5]
 
 
@@ -171,7 +175,7 @@ def _synthetic_capture(path: Path) -> list[tuple[int, int, bytes]]:
         tele = P.Telemetry(10 * i, i // 10, 1000 + i, 0.01 * i, i, -i, 3, 0, 0, 16384, P.ST_RUNNING | P.ST_IMU_FRESH)
         stream += P.encode_frame(tele, 3 + i)
     t_ns = 1_700_000_000_000_000_000  # a host time in 2023 [ns since the epoch]
-    writer = capture.RawWriter(path, header)
+    writer = capfile.RawWriter(path, header)
     records = []
 
     def put(direction, data):
@@ -180,17 +184,17 @@ def _synthetic_capture(path: Path) -> list[tuple[int, int, bytes]]:
         writer.write(direction, data, t_ns)
         records.append((direction, t_ns, data))
 
-    put(capture.DIR_TX, P.encode_frame(P.GetInfo(), 1))
-    put(capture.DIR_NOTE, json.dumps({"start_seq": 2}).encode())
-    put(capture.DIR_TX, P.encode_frame(P.Start(), 2))
+    put(capfile.DIR_TX, P.encode_frame(P.GetInfo(), 1))
+    put(capfile.DIR_NOTE, json.dumps({"start_seq": 2}).encode())
+    put(capfile.DIR_TX, P.encode_frame(P.Start(), 2))
     sizes = [1, 1, 7, 0, 31, 64, 200, 3, 90, 150]  # port reads: single bytes, frames cut anywhere, an empty one
     at, i = 0, 0
     while at < len(stream):
         n = sizes[i % len(sizes)]
-        put(capture.DIR_RX, stream[at : at + n])
+        put(capfile.DIR_RX, stream[at : at + n])
         at, i = at + n, i + 1
-    put(capture.DIR_RX, b"\x01" + capture.RECORD_SYNC + b"noise")  # the sync marker inside a record's bytes
-    put(capture.DIR_NOTE, json.dumps({"end": "duration", "detail": "", "retries": 0}).encode())
+    put(capfile.DIR_RX, b"\x01" + capfile.RECORD_SYNC + b"noise")  # the sync marker inside a record's bytes
+    put(capfile.DIR_NOTE, json.dumps({"end": "duration", "detail": "", "retries": 0}).encode())
     writer.close()
     return records
 
@@ -207,9 +211,9 @@ def test_synthetic_capture_reads_back(synthetic, tmp_path):
     blob, records, spans = synthetic
     raw = tmp_path / "s.cap"
     raw.write_bytes(blob)
-    got = capture.read_capture(raw)
+    got = capfile.read_capture(raw)
     assert got.records == records and got.damaged == [] and got.cut_bytes == 0 and len(spans) == len(records)
-    stats, tail = capture.analyse(got.header, got.records)
+    stats, tail = linkstats.analyse(got.header, got.records)
     assert stats.telemetry_frames == 60 and stats.bad_total == 0 and tail == len(records[-2][2])  # the noise: no 0x00
 
 
@@ -236,7 +240,7 @@ def test_random_damage_keeps_every_undamaged_record(synthetic, tmp_path, edits, 
         damaged = damaged[: spans[0][0] + cut_at % (len(blob) - spans[0][0])]
     raw = tmp_path / "d.cap"
     raw.write_bytes(damaged)
-    got = capture.read_capture(raw)
+    got = capfile.read_capture(raw)
     whole = [(r, s) for r, s in zip(records, spans) if s[1] <= len(damaged)]  # not cut
     intact = [r for r, (a, b) in whole if not any(a <= p < b for p in hit)]
     assert [r for r in got.records if r in intact] == intact  # every one recovered, in order, identical
@@ -262,7 +266,7 @@ def test_cut_short_is_not_damage(synthetic, tmp_path, cut_at):
     n = spans[0][0] + cut_at % (len(blob) - spans[0][0] + 1)
     raw = tmp_path / "c.cap"
     raw.write_bytes(blob[:n])
-    got = capture.read_capture(raw)
+    got = capfile.read_capture(raw)
     assert got.damaged == []
     whole = [r for r, (a, b) in zip(records, spans) if b <= n]
     cut = [(r, a) for r, (a, b) in zip(records, spans) if a < n < b]
@@ -283,12 +287,12 @@ def test_damage_anywhere_is_read_or_one_input_error(synthetic, tmp_path, edits):
     raw = tmp_path / "a.cap"
     raw.write_bytes(damaged)
     try:
-        got = capture.read_capture(raw)
+        got = capfile.read_capture(raw)
     except InputError as e:
         assert "\n" not in str(e) and str(raw) in str(e)
         return
-    stats, _ = capture.analyse(got.header, got.records)  # and what was read decodes
-    capture.notes(got.records)
+    stats, _ = linkstats.analyse(got.header, got.records)  # and what was read decodes
+    linkstats.notes(got.records)
     assert stats.frames >= 0
 
 

@@ -148,14 +148,14 @@ K_FACTOR, FRICTION_N_M, GYRO_NOISE_FACTOR = 1.10, 0.002, 2.0  # issue 8's pertur
 def perturbed(runs):
     """A SYNTHETIC rig with every perturbation, logged on a foreign clock (7 ms late, 50 ppm fast)."""
     from twin.rig import plant
-    from twin.sensor import imu
+    from twin.sensor import imu_config
     from twin.params import default_path
 
     root = runs["root"]
     base = plant.load_motor()
     motor_k = _edited(default_path("motor"), root / "motor_k.toml", "torque_constant_n_m_a", repr(base.torque_constant_n_m_a * K_FACTOR))
     motor = _edited(motor_k, root / "motor_kf.toml", "coulomb_friction_n_m", repr(FRICTION_N_M))
-    noise = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    noise = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     imu_file = _edited(default_path("imu"), root / "imu_n.toml", "gyro_noise_density_rad_s_rthz", f"[{noise!r}, {noise!r}, {noise!r}]")
     files = ["--motor-params", str(motor), "--imu-params", str(imu_file)]
     src = root / "twin_perturbed"

@@ -3,7 +3,7 @@
 import pytest
 
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import protocol as P
 from twin.rig.controller import load_controller
 from twin.hardware.device import DeviceCore
@@ -12,7 +12,7 @@ from twin.hardware.device import DeviceCore
 @pytest.fixture
 def core():
     controller = load_controller(command_limit=plant.command_limit(plant.load_motor()))
-    return DeviceCore(controller, imu.load_imu(), table_capacity=100)
+    return DeviceCore(controller, imu_config.load_imu(), table_capacity=100)
 
 
 class Host:

@@ -12,7 +12,7 @@ import pytest
 import scipy.io
 
 from twin import run
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.runfolder import hwrun
 from twin.data import dataset, export
 from twin.cli import run_main
@@ -35,10 +35,10 @@ def hardware_run(tmp_path_factory):
     """A hardware run folder as a capture writes it: trace (no true angle or rate), IMU counts, no ground truth."""
     rng = np.random.default_rng(7)
     t = np.arange(2000) * 1e-3 + 0.5
-    params = imu.load_imu()
+    params = imu_config.load_imu()
     counts = rng.integers(-300, 300, size=(len(t), 6))
     counts[:, 5] += 16384  # about 1 g on z
-    log = hwrun.ImuLog(np.rint(t * 1e9).astype(np.int64), imu.counts_to_si(counts, params), counts, params, np.eye(4))
+    log = hwrun.ImuLog(np.rint(t * 1e9).astype(np.int64), imu_config.counts_to_si(counts, params), counts, params, np.eye(4))
     trace = {"time_s": t, "reference_rad": 0.1 * np.sin(t), "target_rad": 0.1 * np.sin(t), "step_index": np.floor((t - 0.5) * 100),
              "encoder_rad": 0.1 * np.sin(t) + rng.normal(0, 1e-3, len(t)), "command": 0.2 * np.cos(t)}
     out = tmp_path_factory.mktemp("export") / "hw"

@@ -316,7 +316,7 @@ def test_protocol_vectors_invalid_frames_and_stream(vectors):
 def test_device_replies_match_the_python_device_core(replay_exe):
     """The firmware's command handling (core/device.c) against twin.hardware.device.DeviceCore:
     the same frames in, the same replies (byte for byte, seq aside) and actions out."""
-    from twin.sensor import imu as twin_imu
+    from twin.sensor import imu_config
     from twin.hardware import protocol as P
     from twin.hardware.device import DeviceCore
 
@@ -351,7 +351,7 @@ def test_device_replies_match_the_python_device_core(replay_exe):
         b"\x05\x01\x02",                            # bad COBS: no reply
     ]
     out = run_vector_tool([f"device {f.hex()}" for f in frames])
-    core = DeviceCore(fr.firmware_params(), twin_imu.load_imu(), table_capacity=16384, telemetry_rate_hz=1000,
+    core = DeviceCore(fr.firmware_params(), imu_config.load_imu(), table_capacity=16384, telemetry_rate_hz=1000,
                       device_kind=P.DEVICE_HARDWARE, supports_faults=False)
     actions = {None: 0, "start": 1, "stop": 2, "imu": 3, "telemetry": 4}
     for frame, got in zip(frames, out):

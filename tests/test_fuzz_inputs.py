@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from twin.sea import profile, ship, waves
 from twin.rig import controller, encoder, plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.runfolder import rundata
 from twin.data import dataset
 from twin import csvread
@@ -108,7 +108,7 @@ LOADERS = {
     "motor": plant.load_motor,
     "mount": plant.load_mount,
     "encoder": encoder.load_encoder,
-    "imu": imu.load_imu,
+    "imu": imu_config.load_imu,
     "waves": waves.load_waves,
     "ship": lambda p: ship.load_ship("pitch", p),
     "controller": lambda p: (controller.load_controller(p, None, command_limit=1.0), controller.load_schedule(p)),

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from twin.sensor import imu, iir
+from twin.sensor import imu, iir, imu_config
 
 RATE_HZ = 10000.0
 CUTOFFS_HZ = (5.0, 10.0, 20.833333333333332, 100.0, 250.0, 1000.0, 2500.0, 4900.0)
@@ -125,7 +125,7 @@ def _reference_path(monkeypatch):
 
 def test_imu_counts_identical_and_floats_within_1e_12_of_the_scipy_path(monkeypatch):
     """A 3 s swinging input, shipped error model, fixed seed, fed in uneven chunks."""
-    params = dataclasses.replace(imu.load_imu(), quantization_enabled=False)
+    params = dataclasses.replace(imu_config.load_imu(), quantization_enabled=False)
     t = np.arange(30000) / RATE_HZ
     w = np.stack([0.8 * np.sin(2 * np.pi * 0.3 * t), 1.5 * np.sin(2 * np.pi * 1.1 * t), 0.1 * np.cos(t)], axis=1)
     f = np.stack([2.0 * np.cos(2 * np.pi * 0.3 * t), 0.5 * np.sin(3 * t), 9.80665 + 0.2 * np.sin(5 * t)], axis=1)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import import_log
 from twin.cli import run_main
 from twin.runfolder.runs import TRACE_COLUMNS
@@ -61,7 +61,7 @@ def test_mat_struct_matrix_columns_and_imu_counts(tmp_path, log):
     raw = np.loadtxt(out / "mav0/imu0/raw.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(raw[:, 1:], log["counts"])
     si = np.loadtxt(out / "mav0/imu0/data.csv", delimiter=",", skiprows=1)
-    np.testing.assert_allclose(si[:, 1:], imu.counts_to_si(log["counts"], imu.load_imu()))
+    np.testing.assert_allclose(si[:, 1:], imu_config.counts_to_si(log["counts"], imu_config.load_imu()))
     assert (out / "mav0/imu0/sensor.yaml").exists() and len(np.loadtxt(out / "profile.csv", delimiter=",", skiprows=1)) == 201
 
 

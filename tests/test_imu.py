@@ -13,22 +13,24 @@ import math
 import numpy as np
 import pytest
 
-from twin.sensor import imu
+from twin.sensor import imu, imu_config
+
+from twin.runfolder import euroc
 from twin.errors import InputError
 from twin.params import default_path
 
 INPUT_HZ = 10000.0
-G0 = imu.STANDARD_GRAVITY_M_S2
+G0 = imu_config.STANDARD_GRAVITY_M_S2
 
 
 @pytest.fixture(scope="module")
 def params():
-    return imu.load_imu()
+    return imu_config.load_imu()
 
 
 def clean(params, **changes):
     """No noise or constant errors; filter and quantisation as asked."""
-    return dataclasses.replace(imu.ideal(params), **changes)
+    return dataclasses.replace(imu_config.ideal(params), **changes)
 
 
 def grid(seconds: float, rate: float = INPUT_HZ) -> np.ndarray:
@@ -47,14 +49,14 @@ def static(n: int) -> tuple[np.ndarray, np.ndarray]:
 def test_shipped_file_loads_with_the_documented_defaults(params):
     assert params.gyro_range_dps == 250 and params.accel_range_g == 2 and params.odr_hz == 1000.0
     assert params.full_scale_counts == 32768
-    assert params.gyro_bandwidth_hz in imu.GYRO_BANDWIDTHS_HZ
-    assert imu.accel_bandwidth_divisor(params) == 48
-    assert imu.gyro_scale_rad_s(params) == math.radians(250) / 32768
-    assert imu.accel_scale_m_s2(params) == 2 * G0 / 32768
+    assert params.gyro_bandwidth_hz in imu_config.GYRO_BANDWIDTHS_HZ
+    assert imu_config.accel_bandwidth_divisor(params) == 48
+    assert imu_config.gyro_scale_rad_s(params) == math.radians(250) / 32768
+    assert imu_config.accel_scale_m_s2(params) == 2 * G0 / 32768
 
 
 def test_ideal_switches_every_error_off_and_keeps_range_and_odr(params):
-    p = imu.ideal(params)
+    p = imu_config.ideal(params)
     assert (p.gyro_range_dps, p.accel_range_g, p.odr_hz, p.full_scale_counts) == (
         params.gyro_range_dps, params.accel_range_g, params.odr_hz, params.full_scale_counts)
     assert not p.lowpass_enabled and not p.quantization_enabled
@@ -90,14 +92,14 @@ def test_bad_parameter_files_name_the_key(tmp_path, old, new, key):
     path = tmp_path / "imu.toml"
     path.write_text(text.replace(old, new))
     with pytest.raises(InputError, match=f"'{key}'"):
-        imu.load_imu(path)
+        imu_config.load_imu(path)
 
 
 def test_written_parameter_file_loads_back_unchanged(tmp_path, params):
     path = tmp_path / "imu.toml"
     changed = dataclasses.replace(params, gyro_noise_density_rad_s_rthz=(1.0e-4, 2.5e-4, 3.3333333333333335e-05))
-    path.write_text(imu.imu_toml(changed, header="test", comments={"odr_hz": "origin"}))
-    assert imu.load_imu(path) == changed
+    path.write_text(imu_config.imu_toml(changed, header="test", comments={"odr_hz": "origin"}))
+    assert imu_config.load_imu(path) == changed
 
 
 # ---- counts and saturation ---------------------------------------------------------------
@@ -113,12 +115,12 @@ def test_saturation_at_full_scale_clips_in_int16_and_is_flagged(params):
     s = imu.Max21100(p, np.random.default_rng(1)).process(t, gyro, accel)
     assert s.raw.dtype == np.int16
     first, second = s.time_s < t[n // 2] - 0.01, s.time_s > t[n // 2] + 0.05
-    assert np.all(s.raw[first, 2] == imu.INT16_MAX) and np.all(s.raw[second, 2] == imu.INT16_MIN)
+    assert np.all(s.raw[first, 2] == imu_config.INT16_MAX) and np.all(s.raw[second, 2] == imu_config.INT16_MIN)
     assert np.all(s.saturated[first, 2]) and np.all(s.saturated[second, 2])
     assert not s.saturated[:, [0, 1, 3, 4, 5]].any()
-    scale = imu.gyro_scale_rad_s(p)
-    assert np.all(s.gyro_rad_s[first, 2] == imu.INT16_MAX * scale)
-    assert imu.INT16_MAX * scale < math.radians(250)  # 32768 counts = full scale, one count short
+    scale = imu_config.gyro_scale_rad_s(p)
+    assert np.all(s.gyro_rad_s[first, 2] == imu_config.INT16_MAX * scale)
+    assert imu_config.INT16_MAX * scale < math.radians(250)  # 32768 counts = full scale, one count short
 
 
 def test_saturation_without_quantisation_clips_at_the_same_limits(params):
@@ -129,8 +131,8 @@ def test_saturation_without_quantisation_clips_at_the_same_limits(params):
     gyro[:, 0] = -15.0
     accel[:, 1] = 30.0  # past 2 g
     s = imu.Max21100(p, np.random.default_rng(1)).process(t, gyro, accel)
-    assert np.all(s.gyro_rad_s[:, 0] == imu.INT16_MIN * imu.gyro_scale_rad_s(p))
-    assert np.all(s.accel_m_s2[:, 1] == imu.INT16_MAX * imu.accel_scale_m_s2(p))
+    assert np.all(s.gyro_rad_s[:, 0] == imu_config.INT16_MIN * imu_config.gyro_scale_rad_s(p))
+    assert np.all(s.accel_m_s2[:, 1] == imu_config.INT16_MAX * imu_config.accel_scale_m_s2(p))
     assert np.all(s.saturated[:, [0, 4]]) and not s.saturated[:, [1, 2, 3, 5]].any()
 
 
@@ -143,23 +145,23 @@ def test_counts_to_si_is_exact(params, counts):
     gyro = 2.0 * np.sin(2 * np.pi * 1.3 * t)[:, None] * np.ones(3) + 0.1 * rng.standard_normal((n, 3))
     accel = np.array([1.0, -3.0, G0]) + rng.standard_normal((n, 3))
     s = imu.Max21100(p, np.random.default_rng(3)).process(t, gyro, accel)
-    si = imu.counts_to_si(s.raw, p)
+    si = imu_config.counts_to_si(s.raw, p)
     assert np.array_equal(si[:, :3], s.gyro_rad_s) and np.array_equal(si[:, 3:], s.accel_m_s2)
     assert np.array_equal(s.raw, s.raw.astype(np.int64) * 1)  # whole counts
-    assert np.array_equal(imu.si_to_counts(si, p), s.raw)
+    assert np.array_equal(imu_config.si_to_counts(si, p), s.raw)
     # repr writes each value so that reading it back gives the same double:
     # data.csv written with repr (or %.17g) is exactly counts * scale.
     back = np.array([float(repr(float(v))) for v in s.gyro_rad_s[:500, 1]])
     assert np.array_equal(back, s.gyro_rad_s[:500, 1])
-    every = np.arange(imu.INT16_MIN, imu.INT16_MAX + 1, dtype=np.int16)
+    every = np.arange(imu_config.INT16_MIN, imu_config.INT16_MAX + 1, dtype=np.int16)
     raw = np.repeat(every[:, None], 6, axis=1)
-    assert np.array_equal(imu.si_to_counts(imu.counts_to_si(raw, p), p), raw)
+    assert np.array_equal(imu_config.si_to_counts(imu_config.counts_to_si(raw, p), p), raw)
 
 
 # ---- ideal mode, sample times ---------------------------------------------------------
 
 def test_ideal_mode_returns_the_input_at_the_sample_times(params):
-    p = imu.ideal(params)
+    p = imu_config.ideal(params)
     t = grid(2.0)
     smooth = np.column_stack([0.3 * np.sin(2 * np.pi * 0.7 * t), 1.1 * t - 0.4, np.cos(3 * t)])
     accel = smooth * np.array([2.0, 1.0, 0.5]) + np.array([0.0, 0.0, G0])
@@ -254,7 +256,7 @@ def test_phase_locked_odr_aliases_the_staircase_into_an_offset_unless_the_bandwi
     a_x = np.tile(period, int(seconds * 100))
     gyro = np.zeros((t.size, 3))
     accel = np.column_stack([a_x, np.zeros_like(t), np.full_like(t, G0)])
-    count = imu.accel_scale_m_s2(params)
+    count = imu_config.accel_scale_m_s2(params)
     means = {}
     for divisor in (3, 9, 48):
         cutoff = 1000.0 / divisor
@@ -276,8 +278,8 @@ def test_phase_locked_odr_aliases_the_staircase_into_an_offset_unless_the_bandwi
     gyro_x = np.column_stack([np.tile(period, int(seconds * 100)), np.zeros_like(t), np.zeros_like(t)])
     s = imu.Max21100(p, np.random.default_rng(0)).process(t, gyro_x, accel)
     keep = s.time_s >= 1.0
-    assert abs(s.gyro_rad_s[keep, 0].mean() - predicted_samples(period, 400.0).mean()) <= 0.5 * imu.gyro_scale_rad_s(p)
-    assert abs(predicted_samples(period, 400.0).mean()) > 20 * imu.gyro_scale_rad_s(p)
+    assert abs(s.gyro_rad_s[keep, 0].mean() - predicted_samples(period, 400.0).mean()) <= 0.5 * imu_config.gyro_scale_rad_s(p)
+    assert abs(predicted_samples(period, 400.0).mean()) > 20 * imu_config.gyro_scale_rad_s(p)
 
 
 def test_a_drifting_clock_turns_the_aliased_offset_into_a_slow_beat(params):
@@ -289,7 +291,7 @@ def test_a_drifting_clock_turns_the_aliased_offset_into_a_slow_beat(params):
     p = clean(params, lowpass_enabled=True, quantization_enabled=True, accel_bandwidth_hz=1000.0 / 3,
               clock_drift_ppm=100.0)
     s = imu.Max21100(p, np.random.default_rng(0)).process(t, np.zeros_like(accel), accel)
-    count = imu.accel_scale_m_s2(p)
+    count = imu_config.accel_scale_m_s2(p)
     per_second = [s.accel_m_s2[(s.time_s >= k) & (s.time_s < k + 1), 0].mean() for k in range(20)]
     locked = predicted_samples(period, 1000.0 / 3).mean()
     assert max(per_second) > 0.5 * locked and min(per_second) < -0.5 * locked  # it beats
@@ -364,7 +366,7 @@ def test_constructor_refuses_what_it_cannot_model(params):
 def test_sensor_yaml_has_the_kalibr_fields(params):
     T_BS = np.eye(4)
     T_BS[:3, 3] = [0.0, 0.045, 0.030]
-    text = imu.sensor_yaml(params, T_BS)
+    text = euroc.sensor_yaml(params, T_BS)
     lines = dict(line.split(":", 1) for line in text.splitlines() if ":" in line and not line.startswith((" ", "#")))
     for key in ("rate_hz", "gyroscope_noise_density", "gyroscope_random_walk", "accelerometer_noise_density",
                 "accelerometer_random_walk", "T_BS", "gyroscope_range_rad_s", "accelerometer_range_m_s2",
@@ -374,4 +376,4 @@ def test_sensor_yaml_has_the_kalibr_fields(params):
     assert float(lines["gyroscope_noise_density"].split("#")[0]) == pytest.approx(1.2e-4)
     assert "0.045" in text and "cols: 4" in text
     with pytest.raises(ValueError):
-        imu.sensor_yaml(params, np.eye(3))
+        euroc.sensor_yaml(params, np.eye(3))

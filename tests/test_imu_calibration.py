@@ -19,7 +19,7 @@ import pytest
 from twin import compare
 from twin.sea import profile
 from twin.rig import plant
-from twin.sensor import groundtruth, imu, imu_calibration
+from twin.sensor import groundtruth, imu, imu_calibration, imu_config
 from twin.runfolder import rundata
 from twin.validation import synthetic
 from twin import run as twin_run
@@ -71,7 +71,7 @@ def hw(tmp_path_factory):
 def _fit(run_dir: Path) -> imu_calibration.StaticPoseFit:
     run = rundata.read_run(run_dir)
     model = plant.build_model(run.axis)
-    return imu_calibration.fit_run(run, groundtruth.hinge_frame(model), model.opt.gravity, imu.load_imu())
+    return imu_calibration.fit_run(run, groundtruth.hinge_frame(model), model.opt.gravity, imu_config.load_imu())
 
 
 def test_shipped_profile_is_the_generator_feasible_and_short():
@@ -89,7 +89,7 @@ def test_shipped_profile_is_the_generator_feasible_and_short():
 
 
 def test_fixed_values_replace_the_draws_and_leave_the_other_draws_alone():
-    base = imu.load_imu()
+    base = imu_config.load_imu()
     fixed = dataclasses.replace(base, accel_turn_on_bias_m_s2=(0.1, 0.2, 0.3))
     a = imu.Max21100(base, np.random.default_rng(5))
     b = imu.Max21100(fixed, np.random.default_rng(5))
@@ -122,10 +122,10 @@ def test_every_identifiable_parameter_recovered_within_10_pct(hw, axis, hinge):
     assert e["accel_turn_on_bias_m_s2"].identified.all() and e["gyro_turn_on_bias_rad_s"].identified.all()
     assert [i for i in range(3) if e["accel_scale_factor_pct"].identified[i]] == others
     assert [i for i in range(3) if e["gyro_scale_factor_pct"].identified[i]] == [hinge]
-    seen_mis = [ij for ij, s in zip(imu.MISALIGNMENT_ENTRIES, e["accel_misalignment_rad"].identified) if s]
-    assert seen_mis == [(i, j) for i, j in imu.MISALIGNMENT_ENTRIES if j != hinge]
-    seen_gmis = [ij for ij, s in zip(imu.MISALIGNMENT_ENTRIES, e["gyro_misalignment_rad"].identified) if s]
-    assert seen_gmis == [(i, j) for i, j in imu.MISALIGNMENT_ENTRIES if j == hinge]
+    seen_mis = [ij for ij, s in zip(imu_config.MISALIGNMENT_ENTRIES, e["accel_misalignment_rad"].identified) if s]
+    assert seen_mis == [(i, j) for i, j in imu_config.MISALIGNMENT_ENTRIES if j != hinge]
+    seen_gmis = [ij for ij, s in zip(imu_config.MISALIGNMENT_ENTRIES, e["gyro_misalignment_rad"].identified) if s]
+    assert seen_gmis == [(i, j) for i, j in imu_config.MISALIGNMENT_ENTRIES if j == hinge]
     # The standard errors are finite where fitted.
     for est in e.values():
         assert np.isfinite(est.std_error[est.identified]).all() and np.isnan(est.std_error[~est.identified]).all()
@@ -135,7 +135,7 @@ def test_fitted_file_brings_the_twin_closer_to_the_hardware(hw, capsys):
     out = hw["root"] / "calib"
     code = run_main(_tool().main, ["--static-poses", str(hw["pitch"]), "--out", str(out)])
     assert code == 0
-    fitted = imu.load_imu(out / "imu.toml")  # the file twin.run takes back
+    fitted = imu_config.load_imu(out / "imu.toml")  # the file twin.run takes back
     assert fitted.accel_turn_on_bias_m_s2[0] == pytest.approx(TRUE["accel_turn_on_bias_m_s2"][0], rel=REL_TOL)
     text = (out / "imu.toml").read_text()
     assert "fitted by python -m twin.calibrate --static-poses" in text and "left at base" in text

@@ -91,3 +91,11 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     fake.write_text("def f():\n    from twin.rig import plant\n")
     assert "twin.rig.plant" in imports(fake)
     assert RANK[stage("twin.rig.plant")] > RANK[stage("twin.sea.profile")]
+
+
+MAX_MODULE_LINES = 600  # issue 16: a module longer than this holds more than one concept
+
+
+def test_no_module_is_over_600_lines():
+    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not long, long

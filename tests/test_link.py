@@ -15,8 +15,9 @@ import serial
 import serial.threaded
 
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import link
+from twin.hardware import framing
 from twin.hardware import protocol as P
 from twin.rig.controller import load_controller
 from twin.hardware.device import DeviceCore
@@ -39,7 +40,7 @@ def test_protocol_frames_on_loop_url():
         while len(frames) < 201 and time.monotonic() < deadline:
             time.sleep(0.01)
     assert [f.seq for f in frames] == list(range(200)) + [8]
-    assert len(errors) == 1 and errors[0].kind in P.ERROR_KINDS
+    assert len(errors) == 1 and errors[0].kind in framing.ERROR_KINDS
 
 
 class PtyDevice:
@@ -51,7 +52,7 @@ class PtyDevice:
 
     def __init__(self, lose_every=0, drop_reply_every=0, silent=False):
         controller = load_controller(command_limit=plant.command_limit(plant.load_motor()))
-        self.core = DeviceCore(controller, imu.load_imu(), table_capacity=300)
+        self.core = DeviceCore(controller, imu_config.load_imu(), table_capacity=300)
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.path = os.ttyname(self.slave)

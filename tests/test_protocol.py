@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from twin.hardware import framing
 from twin.hardware import protocol as P
 
 VECTORS = Path(__file__).parent / "vectors" / "protocol_vectors.json"
@@ -103,7 +104,7 @@ def test_invalid_frames_give_their_error(vectors):
         with pytest.raises(P.ProtocolError) as e:
             P.decode_frame(bytes.fromhex(v["frame_hex"]))
         assert e.value.kind == v["error"], v["name"]
-        assert e.value.kind in P.ERROR_KINDS
+        assert e.value.kind in framing.ERROR_KINDS
 
 
 def test_stream_resynchronises(vectors):
@@ -165,7 +166,7 @@ def _decode_or_error(data: bytes):
     try:
         frame = P.decode_frame(data)
     except P.ProtocolError as e:
-        assert e.kind in P.ERROR_KINDS
+        assert e.kind in framing.ERROR_KINDS
         return e
     assert isinstance(frame, P.Frame) and type(frame.message) in P.MESSAGE_IDS
     return frame

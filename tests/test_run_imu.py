@@ -9,7 +9,7 @@ import pytest
 from _params import ideal_rig_args, noiseless_encoder
 
 from twin import run
-from twin.sensor import allan, imu
+from twin.sensor import allan, imu_config
 from twin.params import default_path
 
 GRAVITY_M_S2 = 9.81  # MuJoCo's default gravity, the model's (assets/simulator)
@@ -93,11 +93,11 @@ def test_counts_convert_exactly_and_stay_int16(tmp_path):
     assert np.all(np.diff(data[:, 0]) == 1_000_000)  # 1 kHz ODR, int64 ns
     counts = raw[:, 1:]
     assert counts.min() >= -32768 and counts.max() <= 32767 and np.all(counts == np.round(counts))
-    params = imu.load_imu()
-    np.testing.assert_array_equal(imu.counts_to_si(counts.astype(np.int16), params), data[:, 1:])
+    params = imu_config.load_imu()
+    np.testing.assert_array_equal(imu_config.counts_to_si(counts.astype(np.int16), params), data[:, 1:])
     # The documented scale: 250 dps over 32768 counts, 2 g over 32768 counts.
-    assert imu.gyro_scale_rad_s(params) == pytest.approx(np.radians(250) / 32768)
-    assert imu.accel_scale_m_s2(params) == pytest.approx(2 * 9.80665 / 32768)
+    assert imu_config.gyro_scale_rad_s(params) == pytest.approx(np.radians(250) / 32768)
+    assert imu_config.accel_scale_m_s2(params) == pytest.approx(2 * 9.80665 / 32768)
 
 
 def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):

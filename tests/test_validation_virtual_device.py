@@ -48,7 +48,7 @@ import pytest
 
 from twin import compare
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import capture, upload
 from twin.hardware import protocol as P
 from twin import run as twin_run
@@ -119,7 +119,7 @@ def rig(tmp_path_factory):
     base = plant.load_motor()
     motor_k = _edited(default_path("motor"), root / "motor_k.toml", "torque_constant_n_m_a", repr(base.torque_constant_n_m_a * K_FACTOR))
     motor = _edited(motor_k, root / "motor_kf.toml", "coulomb_friction_n_m", repr(FRICTION_N_M))
-    noise = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    noise = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     imu_file = _edited(default_path("imu"), root / "imu_n.toml", "gyro_noise_density_rad_s_rthz", f"[{noise!r}, {noise!r}, {noise!r}]")
     perturbations = {"torque_constant_factor": K_FACTOR, "coulomb_friction_n_m": FRICTION_N_M,
                      "gyro_noise_factor": GYRO_NOISE_FACTOR, "time_offset_s": TIME_OFFSET_S,
@@ -155,7 +155,7 @@ def calibration(rig):
                                 "--replicas", "4", "--out", str(out), "--no-check"]) == 0
     friction_out = motor_out = out
     return {"friction": plant.load_motor(friction_out / "motor.toml"), "motor": plant.load_motor(motor_out / "motor.toml"),
-            "imu": imu.load_imu(out / "imu.toml"),
+            "imu": imu_config.load_imu(out / "imu.toml"),
             "summary": json.loads((friction_out / "calibration.json").read_text()),
             "motor_summary": json.loads((motor_out / "calibration.json").read_text())}
 
@@ -217,7 +217,7 @@ def test_calibration_recovers_the_motor_constant(calibration):
 
 
 def test_calibration_recovers_the_gyro_noise(calibration):
-    truth = imu.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
+    truth = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     fitted = calibration["imu"].gyro_noise_density_rad_s_rthz
     print("\ngyro noise density fitted " + ", ".join(f"{v:.4g}" for v in fitted) + f" rad/s/rtHz (true {truth:.4g})")
     assert all(v == pytest.approx(truth, rel=0.10) for v in fitted)  # issue 8: within 10 %

@@ -6,7 +6,7 @@
 edited or committed), so the C controller gets exactly the numbers the Python
 twin loads: the same loaders (twin.rig.controller.load_controller,
 twin.rig.plant.load_motor / command_limit, twin.rig.encoder.load_encoder,
-twin.sensor.imu.load_imu) read the same files, and nothing is copied by hand.
+twin.sensor.imu_config.load_imu) read the same files, and nothing is copied by hand.
 
 Every float is written as its float32 value (9 significant digits, which
 identify a float32 uniquely) with an `f` suffix, so the compiled constant is
@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))  # run from a checkout without `pip install -e .` too
 
 from twin.rig import plant  # noqa: E402
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.rig.controller import load_controller  # noqa: E402
 from twin.rig.encoder import load_encoder  # noqa: E402
 from twin.errors import InputError  # noqa: E402
@@ -64,8 +64,8 @@ def header_text(paths: dict[str, Path]) -> str:
     limit = plant.command_limit(motor)
     c = load_controller(paths["controller"], paths["gains"], command_limit=limit)
     enc = load_encoder(paths["encoder"])
-    im = imu.load_imu(paths["imu"])
-    divisor = imu.accel_bandwidth_divisor(im)  # load_imu has checked that one fits
+    im = imu_config.load_imu(paths["imu"])
+    divisor = imu_config.accel_bandwidth_divisor(im)  # load_imu has checked that one fits
     rel = {k: os.path.relpath(v, REPO) for k, v in paths.items()}
     n = len(c.speeds_rad_s)
     lines = [

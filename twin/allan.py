@@ -27,7 +27,10 @@ from pathlib import Path
 import numpy as np
 
 
-from twin.sensor import allan, imu
+from twin.sensor import allan, imu, imu_config
+
+
+from twin.runfolder import euroc
 from twin.cli import Parser, atomic_file, run_main
 from twin.errors import InputError
 from twin.params import default_path
@@ -65,7 +68,7 @@ def read_euroc_imu(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     path : str or Path
-        A file whose first line is the EuRoC header (twin.sensor.imu.EUROC_IMU_HEADER).
+        A file whose first line is the EuRoC header (twin.runfolder.euroc.EUROC_IMU_HEADER).
 
     Returns
     -------
@@ -86,8 +89,8 @@ def read_euroc_imu(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file (expected a EuRoC imu data.csv)") from None
-    if header != imu.EUROC_IMU_HEADER:
-        raise InputError(f"{path}: line 1 is not the EuRoC imu header {imu.EUROC_IMU_HEADER!r}")
+    if header != euroc.EUROC_IMU_HEADER:
+        raise InputError(f"{path}: line 1 is not the EuRoC imu header {euroc.EUROC_IMU_HEADER!r}")
     try:
         table = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.float64, ndmin=2)
         stamps = np.loadtxt(path, delimiter=",", skiprows=1, usecols=0, dtype=np.int64, ndmin=1)
@@ -113,17 +116,17 @@ def read_euroc_imu(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 # ---- the fitted parameter file ----------------------------------------------------------
 
-def fitted_params(base: imu.ImuParams, rate_hz: float, fits: list[allan.NoiseFit],
-                  gm: list[tuple[float, float]]) -> tuple[imu.ImuParams, list[str]]:
+def fitted_params(base: imu_config.ImuParams, rate_hz: float, fits: list[allan.NoiseFit],
+                  gm: list[tuple[float, float]]) -> tuple[imu_config.ImuParams, list[str]]:
     """The base parameters with the noise terms replaced by the fit, and notes."""
     notes = []
     odr = base.odr_hz
-    nearest = min(imu.ODRS_HZ, key=lambda f: abs(f / rate_hz - 1))
+    nearest = min(imu_config.ODRS_HZ, key=lambda f: abs(f / rate_hz - 1))
     if abs(nearest / rate_hz - 1) <= 0.01:
         odr = nearest
     else:
         notes.append(f"the log's rate {rate_hz:.6g} Hz is no MAX21100 ODR; odr_hz kept at {odr:g}")
-    divisor = imu.accel_bandwidth_divisor(base) or 48
+    divisor = imu_config.accel_bandwidth_divisor(base) or 48
     g, a = fits[:3], fits[3:]
     p = dataclasses.replace(
         base,
@@ -146,14 +149,14 @@ def fitted_params(base: imu.ImuParams, rate_hz: float, fits: list[allan.NoiseFit
     return p, notes
 
 
-def fitted_toml(params: imu.ImuParams, source: str, base_path: Path, notes: list[str]) -> str:
+def fitted_toml(params: imu_config.ImuParams, source: str, base_path: Path, notes: list[str]) -> str:
     comments = {name: f"fitted: python -m twin.allan {source}" for name in FITTED_KEYS}
     comments["gyro_bias_sigma_rad_s"] += (
         "\nGauss-Markov read off the Allan hump above the white and random-walk lines (twin/sensor/allan.py)")
     header = (f"MAX21100 parameters with the noise terms fitted by `python -m twin.allan {source}`.\n"
               f"Every other value is copied from {base_path}, where its origin is given.\n"
               + "".join(f"note: {n}\n" for n in notes))
-    return imu.imu_toml(params, header=header, comments=comments)
+    return imu_config.imu_toml(params, header=header, comments=comments)
 
 
 # ---- outputs ---------------------------------------------------------------------------
@@ -219,7 +222,7 @@ def allan_figure(result: allan.AllanDeviation, fits: list[allan.NoiseFit], title
 def analyse(args) -> int:
     csv_path = imu_csv_path(args.run)
     base_path = Path(args.params) if args.params else default_path("imu")
-    base = imu.load_imu(base_path)
+    base = imu_config.load_imu(base_path)
     out = Path(args.out) if args.out else (Path(args.run) if Path(args.run).is_dir() else csv_path.parent) / "allan"
     stamps, data = read_euroc_imu(csv_path)
     rate_hz = (stamps.size - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
@@ -229,7 +232,7 @@ def analyse(args) -> int:
     gm = [fits[c].gauss_markov(result, c) for c in range(6)]
     params, notes = fitted_params(base, rate_hz, fits, gm)
     # What we write must load back (it goes through the same checks as any file).
-    imu.check_imu(params, "fitted parameters")
+    imu_config.check_imu(params, "fitted parameters")
     out.mkdir(parents=True, exist_ok=True)
     with atomic_file(out / "allan.csv") as f:
         f.write(allan_csv(result))
@@ -273,12 +276,12 @@ def staircase_alpha(t_s: np.ndarray) -> np.ndarray:
 
 def bandwidth_figure(path: Path) -> None:
     plt = _agg()
-    base = imu.load_imu()
+    base = imu_config.load_imu()
     rate = 10000.0
     n = int(2.0 * rate)
     t = np.arange(n) / rate
     a_true = LEVER_ARM_M * staircase_alpha(t)  # tangential, along sensor x (pitch mount)
-    accel = np.column_stack([a_true, np.zeros(n), np.full(n, imu.STANDARD_GRAVITY_M_S2)])
+    accel = np.column_stack([a_true, np.zeros(n), np.full(n, imu_config.STANDARD_GRAVITY_M_S2)])
     gyro = np.zeros((n, 3))
     fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(13, 8))
     window = (t >= 1.0) & (t < 1.03)
@@ -288,7 +291,7 @@ def bandwidth_figure(path: Path) -> None:
     rows = []
     for divisor, color in settings:
         # Noise and constant errors off, so that what is left is the filter and sampling.
-        p = dataclasses.replace(imu.ideal(base), lowpass_enabled=True, quantization_enabled=True,
+        p = dataclasses.replace(imu_config.ideal(base), lowpass_enabled=True, quantization_enabled=True,
                                 odr_hz=1000.0, accel_bandwidth_hz=1000.0 / divisor)
         s = imu.Max21100(p, np.random.default_rng(0), input_rate_hz=rate).process(t, gyro, accel)
         keep = s.time_s >= 1.0  # past the filter's start
@@ -311,7 +314,7 @@ def bandwidth_figure(path: Path) -> None:
     for j, (divisor, color, freqs, spectrum, mean) in enumerate(rows):
         amp = [abs(mean) if h == 0 else spectrum[np.argmin(np.abs(freqs - h))] for h in harmonics]
         ax_f.bar(harmonics + (j - 1) * width, amp, width=width, color=color,
-                 label=f"odr/{divisor}: aliased offset {mean * 1e3:+.1f} mm/s$^2$ ({mean / imu.accel_scale_m_s2(base):+.0f} counts)")
+                 label=f"odr/{divisor}: aliased offset {mean * 1e3:+.1f} mm/s$^2$ ({mean / imu_config.accel_scale_m_s2(base):+.0f} counts)")
     true_spec = np.abs(np.fft.rfft(a_true[t >= 1.0])) / (t >= 1.0).sum()
     true_spec[1:((t >= 1.0).sum() + 1) // 2] *= 2
     true_freqs = np.fft.rfftfreq((t >= 1.0).sum(), 1 / rate)

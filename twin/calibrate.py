@@ -43,7 +43,7 @@ from pathlib import Path
 
 
 from twin.rig import plant
-from twin.sensor import groundtruth, imu, imu_calibration
+from twin.sensor import groundtruth, imu_calibration, imu_config
 from twin.runfolder import rundata
 from twin.validation import calibrate
 from twin.params import default_path
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     base_imu_path = Path(args.imu_params) if args.imu_params else Path(default_path("imu"))
     motor = plant.load_motor(base_motor_path)
     mount = plant.load_mount(args.mount_params)
-    imu_params = imu.load_imu(base_imu_path)
+    imu_params = imu_config.load_imu(base_imu_path)
     summary: dict = {"command": cmd, "base_motor": str(base_motor_path), "base_imu": str(base_imu_path)}
     notes: dict[str, str] = {}
     synthetic = any(d and rundata.read_run(d).meta.get("synthetic")
@@ -186,7 +186,7 @@ def main(argv=None) -> int:
                                f"{len(pose_fit.holds)} holds and {len(pose_fit.sweeps)} sweeps, twin/sensor/imu_calibration.py)"
                                + (f"\nentries {', '.join(left)} (0-based) not seen by the one-axis rig: left at base "
                                   f"({base_imu_path}'s fixed value, else 0, the mean of its per-seed draw)" if left else ""))
-    imu_text = imu.imu_toml(imu_params, header=f"MAX21100 parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_imu_path}.",
+    imu_text = imu_config.imu_toml(imu_params, header=f"MAX21100 parameters fitted by `{cmd}`{tag}.\nUnfitted values are copied from {base_imu_path}.",
                             comments=imu_comments)
     summary["synthetic"] = synthetic
     out = Path(args.out)
@@ -194,7 +194,7 @@ def main(argv=None) -> int:
         (tmp / "motor.toml").write_text(motor_text)
         (tmp / "imu.toml").write_text(imu_text)
         plant.load_motor(tmp / "motor.toml")  # what twin.run will read back
-        imu.load_imu(tmp / "imu.toml")
+        imu_config.load_imu(tmp / "imu.toml")
         if not args.no_check:
             with tempfile.TemporaryDirectory() as work:
                 summary["improvement"] = {}

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.sensor import imu
+from twin.sensor import imu, imu_config
 from twin.cli import Parser, run_main
 from twin.errors import InputError
 from twin.runfolder.runs import read_meta
@@ -57,7 +57,7 @@ def bandwidth_runs() -> list[dict]:
     controller = SequenceController(load_controller(command_limit=plant.command_limit(motor)), prof.angle_rad)
     trace = loop.run_loop(model, controller, Encoder(load_encoder(), np.random.default_rng(0)), motor)
     t, gyro, accel = trace.full_time_s, trace.sensor("gyro"), trace.sensor("accel")
-    base = imu.ideal(imu.load_imu())
+    base = imu_config.ideal(imu_config.load_imu())
     runs = []
     for divisor in (3, 9, 48):  # the chip's accelerometer bandwidth steps odr/3, /9, /48
         bw = base.odr_hz / divisor

@@ -8,7 +8,7 @@
 /* [winer] enumerations, in code order: Gscale (0 = 2000 dps .. 3 = 250 dps),
  * Ascale (0 = 16 g .. 3 = 2 g), Gbw (0 = 2 Hz .. 15 = 400 Hz), Godr (0 = 8 kHz,
  * 1 = 4 kHz, 2 = 2 kHz, ...), Aodr (0 = 2 kHz, 1 = 1 kHz, ...), Abw (0 = odr/48,
- * 1 = /22, 2 = /9, 3 = /3). twin/sensor/imu.py holds the same lists. */
+ * 1 = /22, 2 = /9, 3 = /3). twin/sensor/imu_config.py holds the same lists. */
 static const uint16_t gyro_ranges_dps[4] = {2000, 1000, 500, 250};
 static const uint16_t accel_ranges_g[4] = {16, 8, 4, 2};
 static const float gyro_bandwidths_hz[16] = {2, 4, 6, 8, 10, 14, 22, 32, 50, 75, 100, 150, 200, 250, 300, 400};

@@ -71,7 +71,7 @@ class RunContent:
 
 
 def parse_sensor_yaml(text: str) -> dict[str, Any]:
-    """The numbers of the run folder's sensor.yaml (twin.sensor.imu.sensor_yaml writes it): scalars by key, T_BS as 4 x 4."""
+    """The numbers of the run folder's sensor.yaml (twin.runfolder.euroc.sensor_yaml writes it): scalars by key, T_BS as 4 x 4."""
     out: dict[str, Any] = {}
     for line in text.splitlines():
         m = re.match(r"^(\w+):\s*([^#\s][^#]*?)\s*(#.*)?$", line)

@@ -19,7 +19,7 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import protocol as P
 from twin.rig.controller import CONTROL_RATE_HZ, ControllerParams
 from twin.errors import InputError
@@ -75,7 +75,7 @@ class DeviceCore:
         :meth:`finished` when the profile ends.
     """
 
-    def __init__(self, controller: ControllerParams, imu_params: imu.ImuParams, table_capacity: int = 16384,
+    def __init__(self, controller: ControllerParams, imu_params: imu_config.ImuParams, table_capacity: int = 16384,
                  telemetry_rate_hz: int = 1000, device_kind: int = P.DEVICE_VIRTUAL, supports_faults: bool = True,
                  encoder_bits: int = 14, time_scale: float = 1.0):
         self.controller = controller
@@ -135,7 +135,7 @@ class DeviceCore:
             telemetry_flags=1 if self.stream_idle else 0, table_capacity=self.table_capacity,
             table_points=len(self.table) if self.table is not None else 0, status=self.status(),
             gyro_range_dps=p.gyro_range_dps, accel_range_g=p.accel_range_g, odr_hz=p.odr_hz,
-            gyro_bandwidth_hz=p.gyro_bandwidth_hz, accel_bandwidth_divisor=imu.accel_bandwidth_divisor(p) or 0,
+            gyro_bandwidth_hz=p.gyro_bandwidth_hz, accel_bandwidth_divisor=imu_config.accel_bandwidth_divisor(p) or 0,
             time_scale=self.time_scale)
 
     # ---- commands -----------------------------------------------------------------
@@ -290,24 +290,24 @@ def check_thresholds(m: P.SetThresholds) -> int | None:
     return None
 
 
-def imu_settings(params: imu.ImuParams, m: P.SetImu) -> tuple[imu.ImuParams | None, int]:
+def imu_settings(params: imu_config.ImuParams, m: P.SetImu) -> tuple[imu_config.ImuParams | None, int]:
     """The IMU parameters with SET_IMU applied, or (None, index of the bad field)."""
-    if m.gyro_range_dps not in imu.GYRO_RANGES_DPS:
+    if m.gyro_range_dps not in imu_config.GYRO_RANGES_DPS:
         return None, 0
-    if m.accel_range_g not in imu.ACCEL_RANGES_G:
+    if m.accel_range_g not in imu_config.ACCEL_RANGES_G:
         return None, 1
     odr = float(m.odr_hz)
-    if odr not in imu.ODRS_HZ:
+    if odr not in imu_config.ODRS_HZ:
         return None, 2
-    if float(m.gyro_bandwidth_hz) not in imu.GYRO_BANDWIDTHS_HZ:
+    if float(m.gyro_bandwidth_hz) not in imu_config.GYRO_BANDWIDTHS_HZ:
         return None, 3
-    if m.accel_bandwidth_divisor not in imu.ACCEL_BANDWIDTH_DIVISORS:
+    if m.accel_bandwidth_divisor not in imu_config.ACCEL_BANDWIDTH_DIVISORS:
         return None, 4
     new = dataclasses.replace(params, gyro_range_dps=m.gyro_range_dps, accel_range_g=m.accel_range_g, odr_hz=odr,
                               gyro_bandwidth_hz=float(m.gyro_bandwidth_hz),
                               accel_bandwidth_hz=odr / m.accel_bandwidth_divisor)
     try:
-        imu.check_imu(new)
+        imu_config.check_imu(new)
     except InputError:
         return None, 2
     return new, 0

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.runfolder import hwrun, runs
 from twin.cli import Parser, check_out, seed as seed_arg
 from twin.csvread import read_rows
@@ -275,14 +275,14 @@ def main(argv: list[str] | None = None) -> int:
         rad = np.full(n, np.nan)
         rad[ok] = hwrun.encoder_rad(enc[ok].astype(np.int64), a.encoder_bits)
         cols["encoder_rad"] = rad
-    params = imu.load_imu(a.imu_params)
+    params = imu_config.load_imu(a.imu_params)
     imu_log = None
     if all(k in cols for k in IMU_COUNT_TARGETS) or all(k in cols for k in IMU_SI_TARGETS):
         if all(k in cols for k in IMU_COUNT_TARGETS):
             raw = np.column_stack([cols.pop(k) for k in IMU_COUNT_TARGETS])
             ok = np.all(np.isfinite(raw), axis=1)
             raw = raw[ok].astype(np.int64)
-            si = imu.counts_to_si(raw, params)
+            si = imu_config.counts_to_si(raw, params)
         else:
             si = np.column_stack([cols.pop(k) for k in IMU_SI_TARGETS])
             ok = np.all(np.isfinite(si), axis=1)

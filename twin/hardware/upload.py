@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.hardware import protocol as P
 from twin.sea import profile as profile_mod
 from twin.rig.controller import load_controller
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     motor = plant.load_motor(a.motor_params)
     profile_mod.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=a.profile)  # every table, model or CSV
     controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
-    imu_params = imu.load_imu(a.imu_params) if a.imu_params else None
+    imu_params = imu_config.load_imu(a.imu_params) if a.imu_params else None
     table = np.asarray(prof.angle_rad, dtype=float)
 
     port = open_port(a.port)
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                 sent += ["thresholds", f"gains ({len(controller.speeds_rad_s)} points)"]
             if imu_params is not None:
                 dev.set_imu(imu_params.gyro_range_dps, imu_params.accel_range_g, imu_params.odr_hz,
-                            imu_params.gyro_bandwidth_hz, imu.accel_bandwidth_divisor(imu_params))
+                            imu_params.gyro_bandwidth_hz, imu_config.accel_bandwidth_divisor(imu_params))
                 sent.append("IMU settings")
             if a.telemetry_rate_hz is not None:
                 dev.set_telemetry(a.telemetry_rate_hz)

@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from twin.sensor import imu
+from twin.sensor import imu_config
+
+from twin.runfolder import euroc
 from twin.runfolder import csvio
 from twin.cli import atomic_dir, atomic_file
 from twin.runfolder.runs import TRACE_COLUMNS
@@ -53,7 +55,7 @@ class ImuLog:
     timestamps_ns: np.ndarray
     si: np.ndarray
     raw: np.ndarray | None
-    params: imu.ImuParams
+    params: imu_config.ImuParams
     T_BS: np.ndarray
 
 
@@ -116,11 +118,11 @@ def write_hardware_run(out_dir: str | Path, meta: dict[str, Any], trace: dict[st
         if imu_log is not None:
             (tmp / IMU_DIR).mkdir(parents=True)
             ts = np.asarray(imu_log.timestamps_ns, dtype=np.int64)
-            _write_headed(tmp / IMU_DIR / "data.csv", imu.EUROC_IMU_HEADER, [ts, *np.asarray(imu_log.si, float).T])
+            _write_headed(tmp / IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER, [ts, *np.asarray(imu_log.si, float).T])
             if imu_log.raw is not None:
-                _write_headed(tmp / IMU_DIR / "raw.csv", imu.RAW_HEADER, [ts, *np.asarray(imu_log.raw).T.astype(np.int64)])
+                _write_headed(tmp / IMU_DIR / "raw.csv", euroc.RAW_HEADER, [ts, *np.asarray(imu_log.raw).T.astype(np.int64)])
             with atomic_file(tmp / IMU_DIR / "sensor.yaml") as f:
-                f.write(imu.sensor_yaml(imu_log.params, imu_log.T_BS,
+                f.write(euroc.sensor_yaml(imu_log.params, imu_log.T_BS,
                                         comment="MAX21100 on the rig (hardware run; noise figures are the model's, not measured)"))
         for name, src in (copy_files or {}).items():
             shutil.copyfile(src, tmp / name)

@@ -43,7 +43,7 @@ AXES = ("pitch", "roll")  # the two orientations of twin.rig.plant
 IMU_DATA = Path("mav0/imu0/data.csv")
 IMU_RAW = Path("mav0/imu0/raw.csv")
 GROUNDTRUTH_DATA = Path("mav0/state_groundtruth_estimate0/data.csv")
-# The MAX21100's registers are int16 (twin/sensor/imu.py): a count on a rail is a
+# The MAX21100's registers are int16 (twin/sensor/imu_config.py): a count on a rail is a
 # saturated sample (or one exactly at full scale, which reads the same).
 INT16_MIN, INT16_MAX = -32768, 32767
 

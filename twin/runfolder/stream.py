@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.rig import loop
-from twin.sensor import groundtruth, imu
+from twin.sensor import groundtruth, imu, imu_config
 from twin.runfolder import csvio, euroc
 from twin.sea.profile import TABLE_STEP_S
 
@@ -89,7 +89,7 @@ def _reference_rows(source, t_first_s: float, t_last_s: float):
 
 
 def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int, initial_angle_rad: float, source,
-                   imu_params: imu.ImuParams | None, imu_rng, ideal: bool, control_rate_hz: int, progress=None, fast="auto"):
+                   imu_params: imu_config.ImuParams | None, imu_rng, ideal: bool, control_rate_hz: int, progress=None, fast="auto"):
     """Run and write trace.csv (and the mav0 IMU files unless imu_params is None) into folder.
 
     source is the profile's profile.TableSource; a SequenceController driver
@@ -108,9 +108,9 @@ def write_streamed(folder: Path, model, driver, encoder, motor, trace_every: int
         imu_model = imu.Max21100(imu_params, imu_rng, input_rate_hz=control_rate_hz)
         (folder / euroc.IMU_DIR).mkdir(parents=True, exist_ok=True)
         (folder / euroc.GROUNDTRUTH_DIR).mkdir(parents=True, exist_ok=True)
-        (folder / euroc.IMU_DIR / "sensor.yaml").write_text(imu.sensor_yaml(imu_params, frame["T_BS"]))
-        data_file = _Appender(folder / euroc.IMU_DIR / "data.csv", imu.EUROC_IMU_HEADER)
-        raw_file = _Appender(folder / euroc.IMU_DIR / "raw.csv", imu.RAW_HEADER)
+        (folder / euroc.IMU_DIR / "sensor.yaml").write_text(euroc.sensor_yaml(imu_params, frame["T_BS"]))
+        data_file = _Appender(folder / euroc.IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER)
+        raw_file = _Appender(folder / euroc.IMU_DIR / "raw.csv", euroc.RAW_HEADER)
         gt_file = _Appender(folder / euroc.GROUNDTRUTH_DIR / "data.csv", euroc.GROUNDTRUTH_HEADER)
         files += [data_file, raw_file, gt_file]
         n_samples, saturation, prev_row = 0, None, None

@@ -64,7 +64,8 @@ import numpy as np
 
 from twin.errors import InputError
 from twin.sensor.groundtruth import hinge_quat_wxyz
-from twin.sensor.imu import MISALIGNMENT_ENTRIES, ImuParams, misalignment_matrix
+from twin.sensor.imu import misalignment_matrix
+from twin.sensor.imu_config import MISALIGNMENT_ENTRIES, ImuParams
 from twin.sensor.rotation import quat_to_mat
 
 # ---- the shipped pose profile ------------------------------------------------------

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from twin.sea import ship, waves
 from twin.rig import plant
-from twin.sensor import imu
+from twin.sensor import imu_config
 from twin.rig.controller import ControllerParams, load_controller
 from twin.rig.encoder import EncoderParams, load_encoder
 from twin.errors import InputError
@@ -37,7 +37,7 @@ class Params:
     mount: plant.MountParams  # mount.toml (the IMU on the rotor)
     encoder: EncoderParams  # encoder.toml (AS5048A)
     controller: ControllerParams  # controller.toml + gains.toml (Algorithms 1 and 2, Fig. 8)
-    imu: imu.ImuParams  # imu.toml (MAX21100)
+    imu: imu_config.ImuParams  # imu.toml (MAX21100)
     ship_pitch: ship.ShipParams | None = None  # ship.toml [pitch] (Table II)
     ship_roll: ship.ShipParams | None = None  # ship.toml [roll]
     regular_wave: waves.RegularWave | None = None  # waves.toml [regular] (eq. 14)
@@ -64,7 +64,7 @@ def load_params(motor: Path_ = None, mount: Path_ = None, encoder: Path_ = None,
                 imu_path: Path_ = None, ship_path: Path_ = None, waves_path: Path_ = None, sea: bool = True,
                 axes: tuple[str, ...] = ship.AXES) -> Params:
     """The parameter files (None: the shipped one), each checked by its own loader; sea=False skips ship and waves."""
-    imu_params = imu.load_imu(imu_path)
+    imu_params = imu_config.load_imu(imu_path)
     motor_params = plant.load_motor(motor)
     mount_params = plant.load_mount(mount)
     encoder_params = load_encoder(encoder)

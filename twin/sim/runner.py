@@ -24,14 +24,14 @@ from twin.runfolder import csvio, euroc, runs, stream
 from twin.sea import profile, ship
 from twin.sea.chirp import chirp_command
 from twin.sea.profile import NAMED_PROFILES, build_source_of
-from twin.sensor import groundtruth, imu
+from twin.sensor import groundtruth, imu, imu_config
 from twin.sim.rigparams import Params
 
 
 IMU_CHUNK_CYCLES = 10000  # feed the IMU model 1 s at a time (its per-call cost is ~0.1 ms)
 
 
-def synthesise_imu(trace: loop.Trace, params: imu.ImuParams, rng: np.random.Generator):
+def synthesise_imu(trace: loop.Trace, params: imu_config.ImuParams, rng: np.random.Generator):
     """The MAX21100's samples from MuJoCo's accelerometer and gyro rows at 10 kHz."""
     model = imu.Max21100(params, rng, input_rate_hz=CONTROL_RATE_HZ)
     t = trace.full_time_s
@@ -41,7 +41,7 @@ def synthesise_imu(trace: loop.Trace, params: imu.ImuParams, rng: np.random.Gene
     return imu.ImuSamples.concatenate(chunks), model
 
 
-def imu_outputs(model, trace: loop.Trace, params: imu.ImuParams, rng: np.random.Generator, ideal: bool, csv: bool = True):
+def imu_outputs(model, trace: loop.Trace, params: imu_config.ImuParams, rng: np.random.Generator, ideal: bool, csv: bool = True):
     """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files, the samples, the pose)."""
     samples, imu_model = synthesise_imu(trace, params, rng)
     frame = groundtruth.hinge_frame(model)
@@ -163,7 +163,7 @@ def one_piece(opts: RunOptions, params: Params, prof: profile.MotionProfile, dri
               csv: bool = True) -> Piece:
     """The run with every 10 kHz row kept in memory (written by Piece.write)."""
     encoder_seed, imu_seed = np.random.SeedSequence(opts.seed).spawn(2)
-    imu_params = imu.ideal(params.imu) if opts.ideal_imu else params.imu
+    imu_params = imu_config.ideal(params.imu) if opts.ideal_imu else params.imu
     model = plant.build_model(opts.axis, params.motor, params.mount)
     encoder = Encoder(params.encoder, np.random.default_rng(encoder_seed))
     trace = loop.run_loop(model, driver, encoder, params.motor, CONTROL_RATE_HZ // opts.trace_rate_hz,
@@ -239,7 +239,7 @@ def execute(opts: RunOptions, params: Params, out: str | Path | None = None, csv
         return RunResult(out, piece.trace, piece.meta, piece.samples, piece.pose, piece.trace_columns, piece.profile_columns)
     # Long runs: each second written as it is simulated (twin/runfolder/stream.py), so memory stays bounded.
     encoder_seed, imu_seed = np.random.SeedSequence(opts.seed).spawn(2)
-    imu_params = imu.ideal(params.imu) if opts.ideal_imu else params.imu
+    imu_params = imu_config.ideal(params.imu) if opts.ideal_imu else params.imu
     model = plant.build_model(opts.axis, params.motor, params.mount)
     encoder = Encoder(params.encoder, np.random.default_rng(encoder_seed))
     with atomic_dir(out) as tmp:

@@ -1,6 +1,6 @@
 """Run folders as rerun recordings: the rig in 3D, the controller and IMU traces, two runs side by side.
 
-Every rerun call of the project is in this module (docs/design.md: its API moves).
+Every rerun call of the project is in twin/viewing/ (this module, rig3d, blueprints, entities; rerun's API moves).
 Import it only when a recording is asked for: ``import rerun`` alone costs
 about 0.25 s.
 
@@ -43,25 +43,20 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
-from twin.rig import plant
 from twin.runfolder import rundata
 from twin.errors import InputError
-from twin.sensor.rotation import quat_to_mat
+from twin.viewing.blueprints import blueprint_for
+from twin.viewing.entities import AXIS_NAMES, DIFFERENCE, time_column
+from twin.viewing.rig3d import log_rig, rig_model
 
 APP_ID = "twin"
-TIMELINE = "profile_time"
-DIFFERENCE = "difference"
-AXIS_NAMES = ("x", "y", "z")
 # Where the two rigs of a pair stand, so that both rotors are seen in one 3D
 # view: 18 cm apart along world x, clear of the 10 cm base plates. The camera
 # looks from +y, so the first run, at +x, is on the left.
 PAIR_OFFSETS_M = ((0.09, 0.0, 0.0), (-0.09, 0.0, 0.0))
-IMU_AXIS_LENGTH_M = 0.015  # 15 mm arrows on a 25 mm board
 
 # Tab10 colours: the first run in cool hues, the second in warm ones, so an
 # overlay of the same signal from both tells them apart.
@@ -186,152 +181,7 @@ def difference_series(first: list[Series], second: list[Series]) -> list[Series]
     return out
 
 
-# ---- the 3D rig -----------------------------------------------------------------------
-
-
-def rig_model(run: rundata.RunData) -> mujoco.MjModel:
-    """The MuJoCo model of a run's rig: its axis, with its own mount if meta.json records one.
-
-    Parameters
-    ----------
-    run : twin.runfolder.rundata.RunData
-        The run.
-
-    Returns
-    -------
-    mujoco.MjModel
-        From :func:`twin.rig.plant.build_model`; hardware runs get the shipped mount.
-    """
-    mount = None
-    recorded = (run.meta.get("params") or {}).get("mount")
-    if isinstance(recorded, dict):
-        with contextlib.suppress(TypeError, ValueError):
-            mount = plant.MountParams(imu_offset_m=tuple(recorded["imu_offset_m"]), board_mass_kg=float(recorded["board_mass_kg"]))
-    try:
-        return plant.build_model(run.axis, mount=mount)
-    except (KeyError, InputError):
-        return plant.build_model(run.axis)
-
-
-def _body_paths(model: mujoco.MjModel) -> list[str]:
-    """Entity path of each body below the rig: the kinematic tree (world = '')."""
-    paths = [""]
-    for b in range(1, model.nbody):
-        parent = paths[model.body_parentid[b]]
-        paths.append(f"{parent}/{model.body(b).name or f'body_{b}'}".lstrip("/"))
-    return paths
-
-
-def _xyzw(q_wxyz) -> list[float]:
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return [x, y, z, w]
-
-
-def _geom_archetype(model: mujoco.MjModel, g: int):
-    """The rerun shape of geom g at its own origin, or None for what is not drawn (planes, heightfields)."""
-    size = model.geom_size[g]
-    mat = model.geom_matid[g]
-    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
-    color = [np.clip(np.round(np.asarray(rgba) * 255), 0, 255).astype(np.uint8)]
-    kind = model.geom_type[g]
-    if kind == mujoco.mjtGeom.mjGEOM_BOX:
-        return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode="solid")
-    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:  # MuJoCo: radius, half-length along z; rerun: centred along z
-        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color, fill_mode="solid")
-    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:  # rerun's capsule runs from 0 to +length
-        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=color, fill_mode="solid")
-    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode="solid")
-    if kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-        return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode="solid")
-    if kind == mujoco.mjtGeom.mjGEOM_MESH:
-        m = model.geom_dataid[g]
-        v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
-        f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
-        return rr.Mesh3D(vertex_positions=model.mesh_vert[v0:v0 + nv], triangle_indices=model.mesh_face[f0:f0 + nf], albedo_factor=color[0])
-    return None
-
-
-def _hinge_poses(model: mujoco.MjModel, body: int, joint: int, angle_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The hinge body's pose in its parent over time: translations (N, 3) and quaternions (N, 4, xyzw).
-
-    x_parent = p_b + R_b (a + R(n, q) (x - a)) for anchor a and axis n in the
-    body frame, so the translation is p_b + R_b (a - R(n, q) a).
-    """
-    p_b = np.asarray(model.body_pos[body], float)
-    q_b = np.asarray(model.body_quat[body], float)
-    anchor = np.asarray(model.jnt_pos[joint], float)
-    n = np.asarray(model.jnt_axis[joint], float) / np.linalg.norm(model.jnt_axis[joint])
-    half = 0.5 * angle_rad
-    q_hinge = np.column_stack([np.cos(half), np.sin(half)[:, None] * n])  # wxyz
-    q = rundata.quat_mul(np.broadcast_to(q_b, q_hinge.shape), q_hinge)
-    rot_b = quat_to_mat(q_b[None])[0]
-    rot_hinge = quat_to_mat(q_hinge)
-    translation = p_b + (anchor - rot_hinge @ anchor) @ rot_b.T
-    return translation, q[:, [1, 2, 3, 0]]
-
-
-def log_rig(rec: rr.RecordingStream, root: str, model: mujoco.MjModel, time_s: np.ndarray, angle_rad: np.ndarray,
-            offset_m=(0.0, 0.0, 0.0), label: str | None = None) -> None:
-    """The rig's geoms, its IMU axes and the rotor's motion under ``root``.
-
-    Parameters
-    ----------
-    rec : rerun.RecordingStream
-        Where to log.
-    root : str
-        Entity path of the rig's world frame, e.g. ``/twin/rig``.
-    model : mujoco.MjModel
-        The compiled rig (bodies, geoms, the hinge, site ``imu``).
-    time_s, angle_rad : np.ndarray
-        The hinge angle over time (rows with a NaN angle are left out).
-    offset_m : sequence of 3 floats
-        Where the rig stands in the recording's space (pairs: side by side).
-    label : str, optional
-        A text label above the rig.
-    """
-    rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log(root, rr.Transform3D(translation=list(offset_m)), static=True)
-    if label:
-        rec.log(f"{root}/label", rr.Points3D([[0.0, 0.0, 0.16]], radii=[0.0005], labels=[label], show_labels=True), static=True)
-    paths = _body_paths(model)
-    hinge_joint = {int(model.jnt_bodyid[j]): j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE}
-    for b in range(1, model.nbody):
-        path = f"{root}/{paths[b]}"
-        if b in hinge_joint:
-            keep = np.isfinite(angle_rad)
-            translation, quaternion = _hinge_poses(model, b, hinge_joint[b], angle_rad[keep])
-            rec.send_columns(path, indexes=[_time_column(time_s[keep])],
-                             columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion))
-        else:
-            rec.log(path, rr.Transform3D(translation=model.body_pos[b], quaternion=rr.Quaternion(xyzw=_xyzw(model.body_quat[b]))), static=True)
-    children = {b: set() for b in range(model.nbody)}
-    for b in range(1, model.nbody):
-        children[int(model.body_parentid[b])].add(paths[b].rsplit("/", 1)[-1])
-    for g in range(model.ngeom):
-        shape = _geom_archetype(model, g)
-        if shape is None:
-            continue
-        name = model.geom(g).name or f"geom_{g}"
-        if name in children[int(model.geom_bodyid[g])]:  # a geom named like a child body would share its entity
-            name += "_geom"
-        path = f"{root}/{paths[model.geom_bodyid[g]]}/{name}".replace("//", "/")
-        rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=rr.Quaternion(xyzw=_xyzw(model.geom_quat[g]))), static=True)
-        rec.log(path, shape, static=True)
-    for s in range(model.nsite):
-        path = f"{root}/{paths[model.site_bodyid[s]]}/{model.site(s).name or f'site_{s}'}".replace("//", "/")
-        rec.log(path, rr.Transform3D(translation=model.site_pos[s], quaternion=rr.Quaternion(xyzw=_xyzw(model.site_quat[s]))), static=True)
-        rec.log(path, rr.Arrows3D(vectors=np.eye(3) * IMU_AXIS_LENGTH_M, colors=[(230, 40, 40), (40, 180, 40), (40, 80, 230)],
-                                  labels=["x", "y", "z"], radii=0.0004), static=True)
-
-
 # ---- recording ------------------------------------------------------------------------
-
-
-def _time_column(time_s: np.ndarray) -> rr.TimeColumn:
-    """The profile_time index in whole nanoseconds, rounded: rerun's own float conversion truncates
-    (4.103 s would become 4102999999 ns, off the run folder's 1 ms grid)."""
-    return rr.TimeColumn(TIMELINE, duration=np.rint(np.asarray(time_s) * 1e9).astype("timedelta64[ns]"))
 
 
 def _log_series(rec: rr.RecordingStream, root: str, series: Series, color, label: str) -> bool:
@@ -348,7 +198,7 @@ def _log_series(rec: rr.RecordingStream, root: str, series: Series, color, label
         rec.log(path, rr.SeriesLines(colors=[light], widths=[1.0], names=[name]), static=True)
     else:
         rec.log(path, rr.SeriesLines(colors=[color], widths=[1.5], names=[name]), static=True)
-    rec.send_columns(path, indexes=[_time_column(series.time_s[keep])],
+    rec.send_columns(path, indexes=[time_column(series.time_s[keep])],
                      columns=rr.Scalars.columns(scalars=series.values[keep]))
     return True
 
@@ -450,118 +300,6 @@ def log_runs(rec: rr.RecordingStream, runs: Sequence[rundata.RunData], labels: S
             if _log_series(rec, f"/{DIFFERENCE}", s, color, f"{labels[1]} - {labels[0]}"):
                 counts[f"/{DIFFERENCE}/{s.path}"] = int(np.count_nonzero(np.isfinite(s.values)))
     return counts
-
-
-# ---- blueprints -----------------------------------------------------------------------
-
-
-def _eye(pair: bool) -> rrb.EyeControls3D:
-    # From the motor's side (+y, where the bracket and board are; the upright
-    # at -y would hide them), a little to the right and above, looking at the
-    # motor axis 100 mm up: the hinge axis points at the viewer, so the
-    # rotor's pitch or roll is seen in the image plane.
-    if pair:
-        return rrb.EyeControls3D(position=[0.15, 0.42, 0.24], look_target=[0.0, 0.02, 0.08], eye_up=[0, 0, 1])
-    return rrb.EyeControls3D(position=[0.12, 0.32, 0.20], look_target=[0.0, 0.02, 0.08], eye_up=[0, 0, 1])
-
-
-def single_blueprint(label: str) -> rrb.Blueprint:
-    """Blueprint of one run: the rig in 3D, the controller traces, the IMU traces.
-
-    Parameters
-    ----------
-    label : str
-        The run's entity root.
-
-    Returns
-    -------
-    rerun.blueprint.Blueprint
-    """
-    r = f"/{label}"
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin=f"{r}/rig", name=f"{label}: rig", eye_controls=_eye(False)),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin=f"{r}/controller/angle_rad", name="angle [rad]"),
-                rrb.TimeSeriesView(origin=f"{r}/controller/error_rad", name="error [rad]"),
-                rrb.TimeSeriesView(origin=f"{r}/controller/command", name="command mc"),
-                rrb.Horizontal(rrb.TimeSeriesView(origin=f"{r}/controller/step_index", name="step index"),
-                               rrb.TimeSeriesView(origin=f"{r}/controller/slip_s", name="slip [s]")),
-                name="controller",
-            ),
-            rrb.Vertical(
-                *(rrb.TimeSeriesView(origin=f"{r}/imu/gyro_rad_s/{ax}", name=f"gyro {ax} [rad/s]") for ax in AXIS_NAMES),
-                *(rrb.TimeSeriesView(origin=f"{r}/imu/accel_m_s2/{ax}", name=f"accel {ax} [m/s²]") for ax in AXIS_NAMES),
-                name="IMU",
-            ),
-            column_shares=[2, 3, 3],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
-    )
-
-
-def _four(a: str, b: str, tail: str, title: str, overlay: Sequence[str] | None = None) -> list[rrb.TimeSeriesView]:
-    """A row of four views of one signal group: first run, second run, both overlaid, their difference."""
-    overlay = list(overlay) if overlay is not None else [f"/{a}/{tail}/**", f"/{b}/{tail}/**"]
-    return [
-        rrb.TimeSeriesView(origin=f"/{a}/{tail}", name=f"{a}: {title}"),
-        rrb.TimeSeriesView(origin=f"/{b}/{tail}", name=f"{b}: {title}"),
-        rrb.TimeSeriesView(origin="/", contents=overlay, name=f"both: {title}"),
-        rrb.TimeSeriesView(origin=f"/{DIFFERENCE}/{tail}", name=f"difference: {title}"),
-    ]
-
-
-def pair_blueprint(a: str, b: str) -> rrb.Blueprint:
-    """Blueprint of two runs: both rotors in 3D; each run's traces, their overlay and difference.
-
-    Each tab is a grid whose columns are: the first run, the second run, the
-    same signal from both overlaid, and second minus first.
-
-    Parameters
-    ----------
-    a, b : str
-        Entity roots of the first and second run.
-
-    Returns
-    -------
-    rerun.blueprint.Blueprint
-    """
-    enc = "controller/angle_rad/encoder"
-    tracking = rrb.Grid(
-        *_four(a, b, "controller/angle_rad", "angle [rad]", overlay=[f"/{a}/{enc}", f"/{b}/{enc}", f"/{a}/controller/angle_rad/reference"]),
-        *_four(a, b, "controller/error_rad", "error [rad]",
-               overlay=[f"/{a}/controller/error_rad/controller", f"/{b}/controller/error_rad/controller"]),
-        grid_columns=4, name="tracking")
-    controller = rrb.Grid(
-        *_four(a, b, "controller/command", "command mc"),
-        *_four(a, b, "controller/slip_s", "slip [s]"),
-        rrb.TimeSeriesView(origin=f"/{a}/controller/step_index", name=f"{a}: step index"),
-        rrb.TimeSeriesView(origin=f"/{b}/controller/step_index", name=f"{b}: step index"),
-        rrb.TimeSeriesView(origin="/", contents=[f"/{a}/controller/step_index", f"/{b}/controller/step_index"], name="both: step index"),
-        grid_columns=4, name="controller")
-    imu = rrb.Grid(
-        *(v for sensor, unit in (("gyro_rad_s", "rad/s"), ("accel_m_s2", "m/s²"))
-          for v in _four(a, b, f"imu/{sensor}", f"{sensor.split('_')[0]} [{unit}]",
-                         overlay=[f"/{r}/imu/{sensor}/{ax}/measured" for r in (a, b) for ax in AXIS_NAMES])),
-        grid_columns=4, name="IMU")
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="/", contents=[f"/{a}/rig/**", f"/{b}/rig/**"], name=f"rotors: {a} (left), {b} (right)",
-                              eye_controls=_eye(True)),
-            rrb.Tabs(tracking, controller, imu, active_tab=0),
-            column_shares=[1.4, 3],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
-    )
-
-
-def blueprint_for(labels: Sequence[str]) -> rrb.Blueprint:
-    """The single-run or the pair blueprint, by the number of labels."""
-    return pair_blueprint(*labels) if len(labels) == 2 else single_blueprint(labels[0])
 
 
 # ---- sinks: file, native viewer, web viewer -------------------------------------------
