@@ -42,6 +42,9 @@ def parse_args(argv):
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--stream", action="store_true",
                         help=f"write the files as the run goes, with bounded memory (automatic above {stream.STREAM_ABOVE_S:.0f} s)")
+    parser.add_argument("--controller", default="reference",
+                        help="reference (the Python port, compiled by default) or firmware: the STM32's float32 "
+                             "firmware/core/sequence_controller.c in the loop (software in the loop; one piece, at most 300 s)")
     parser.add_argument("--python-loop", action="store_true",
                         help="run the pure-Python reference loop instead of the compiled one (same results, about 2x slower)")
     viewer.add_viewer_args(parser)
@@ -62,7 +65,7 @@ def run(argv: list[str] | None = None, csv: bool = True) -> RunResult:
     """
     args = parse_args(argv)
     opts = RunOptions(args.profile, args.axis, args.seed, args.duration, args.trace_rate_hz,
-                      None if args.no_imu else "ideal" if args.ideal_imu else "default")
+                      None if args.no_imu else "ideal" if args.ideal_imu else "default", args.controller)
     opts.check()
     viewer.check_viewer_args(args)
     # The ship model and waves are read only for the profiles made from them.

@@ -42,6 +42,9 @@
 #include <math.h>
 #include <stddef.h>
 
+/* SC_NO_DEFAULTS: the twin's software-in-the-loop build (twin/rig/_firmware_sil.c) passes every
+ * parameter itself and has no generated header. */
+#ifndef SC_NO_DEFAULTS
 #include "twin_params.h"
 
 void sc_default_params(ControllerParams *p)
@@ -66,6 +69,7 @@ void sc_default_params(ControllerParams *p)
         p->ki_per_rad_s[i] = i < TWIN_GAIN_POINTS ? ki[i] : 0.0f;
     }
 }
+#endif /* SC_NO_DEFAULTS */
 
 /* round(x) for x >= 0, as Python's round() for the cycle counts (ties do not
  * occur: the ratios are whole numbers up to float rounding). */

@@ -90,10 +90,14 @@ def _compiler() -> str:
     )
 
 
-def build(source: Path = SOURCE) -> Path:
-    """The compiled library of a C source of twin's (the loop by default), compiling it first if the cache lacks it."""
+def build(source: Path = SOURCE, include_dirs: tuple[Path, ...] = (), depends: tuple[Path, ...] = ()) -> Path:
+    """The compiled library of a C source of twin's (the loop by default), compiling it first if the cache lacks it.
+
+    include_dirs are passed as -I; depends are the files the source includes from
+    them, whose bytes go into the library's tag (an edited one is rebuilt).
+    """
     try:
-        return _build(source)
+        return _build(source, include_dirs, depends)
     except OSError as exc:  # no source installed, an unwritable cache folder, ...
         raise FastLoopUnavailable(f"cannot build the fast loop ({exc}); set TWIN_CACHE_DIR to a writable folder") from exc
 
@@ -124,10 +128,11 @@ def _trusted(out: Path, tag: str) -> bool:
         return False
 
 
-def _build(source: Path) -> Path:
-    src = source.read_bytes()
+def _build(source: Path, include_dirs: tuple[Path, ...] = (), depends: tuple[Path, ...] = ()) -> Path:
+    src = source.read_bytes() + b"".join(p.read_bytes() for p in depends)
     cc = _compiler()
-    tag = hashlib.sha256(src + " ".join([cc] + CFLAGS).encode()).hexdigest()[:16]
+    includes = [f"-I{d}" for d in include_dirs]
+    tag = hashlib.sha256(src + " ".join([cc] + CFLAGS + includes).encode()).hexdigest()[:16]
     out = _cache_dir() / f"{source.stem}-{tag}.so"
     out.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     if not _private(out.parent, os.stat(out.parent)):
@@ -140,7 +145,7 @@ def _build(source: Path) -> Path:
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
     os.close(fd)
     try:
-        proc = subprocess.run(cc.split() + CFLAGS + ["-o", tmp, str(source), "-lm"], capture_output=True, text=True)
+        proc = subprocess.run(cc.split() + CFLAGS + includes + ["-o", tmp, str(source), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise FastLoopUnavailable(f"compiling {source} with {cc} failed:\n{proc.stderr.strip()}")
         os.chmod(tmp, 0o755 & ~_umask())

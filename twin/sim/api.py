@@ -76,7 +76,8 @@ class Run:
 
 
 def simulate(profile: str = "regular", axis: str = "pitch", seed: int = 0, duration_s: float | None = None,
-             params: Params | None = None, imu: str | None = "default", trace_rate_hz: int = 1000) -> Run:
+             params: Params | None = None, imu: str | None = "default", trace_rate_hz: int = 1000,
+             controller: str = "reference") -> Run:
     """One twin run, in memory.
 
     Parameters
@@ -96,6 +97,9 @@ def simulate(profile: str = "regular", axis: str = "pitch", seed: int = 0, durat
         The MAX21100 model, the same sensor with every error off, or no IMU.
     trace_rate_hz : int
         Rows per second of the trace, dividing 10000.
+    controller : "reference" or "firmware"
+        The Python port of the sequence controller (compiled: the same bits), or the
+        firmware's float32 C in the loop (twin/rig/firmware_controller.py).
 
     Raises
     ------
@@ -103,7 +107,7 @@ def simulate(profile: str = "regular", axis: str = "pitch", seed: int = 0, durat
         Anything python -m twin.run refuses with one line: an unknown profile
         or axis, a profile the rig cannot follow, a diverged simulation, ...
     """
-    opts = runner.RunOptions(profile, axis, seed, duration_s, trace_rate_hz, imu)
+    opts = runner.RunOptions(profile, axis, seed, duration_s, trace_rate_hz, imu, controller)
     opts.check()
     if params is None:
         params = load_params(sea=profile in ("regular", "irregular"))

@@ -62,6 +62,7 @@ def imu_outputs(model, trace: loop.Trace, params: imu_config.ImuParams, rng: np.
     return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose, csv), samples, pose
 
 
+CONTROLLERS = ("reference", "firmware")  # the Python port (float64; compiled: the same bits), the firmware's float32 C
 IMU_CHOICES = ("default", "ideal", None)  # the MAX21100 model, every error off (--ideal-imu), no IMU (--no-imu)
 
 
@@ -75,6 +76,7 @@ class RunOptions:
     duration_s: float | None = None
     trace_rate_hz: int = 1000
     imu: str | None = "default"
+    controller: str = "reference"
 
     def check(self) -> None:
         """Each one-line refusal the command line gives."""
@@ -86,6 +88,10 @@ class RunOptions:
             raise InputError(f"--trace-rate-hz must divide {CONTROL_RATE_HZ}, got {self.trace_rate_hz}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"a seed is a whole number >= 0, got {self.seed!r}")
+        if self.controller not in CONTROLLERS:
+            raise InputError(f"--controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        if self.controller == "firmware" and self.profile == "chirp":
+            raise InputError("--controller firmware: the chirp is an open-loop command, no controller runs")
         if self.imu not in IMU_CHOICES:
             raise InputError(f"imu must be one of {IMU_CHOICES}, got {self.imu!r}")
 
@@ -107,6 +113,9 @@ def run_meta(opts: RunOptions, prof, trace, tracking, imu_meta, params: Params, 
         "seed": opts.seed,
         "duration_s": prof.duration_s,
         "open_loop": opts.profile == "chirp",
+        # Named only when it is not the reference, so that the reference's run folders stay as they were.
+        **({"controller": "firmware: firmware/core/sequence_controller.c, float32, in the loop"}
+           if opts.controller == "firmware" else {}),
         "control_rate_hz": CONTROL_RATE_HZ,
         "trace_rate_hz": opts.trace_rate_hz,
         "finished": trace.finished,
@@ -207,6 +216,10 @@ def make_driver(opts: RunOptions, params: Params, source: profile.TableSource, p
     if opts.profile == "chirp":
         t = np.arange(int(round(source.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
         return loop.CommandPlayback(chirp_command(t, duration_s=source.duration_s), controller_params.command_limit)
+    if opts.controller == "firmware":  # one piece only: execute refuses a streamed run with it
+        from twin.rig.firmware_controller import FirmwareController
+
+        return FirmwareController(controller_params, prof.angle_rad)
     if prof is None:  # the first window; stream.write_streamed slides it along
         return SequenceController(controller_params, source.rows(0, stream.WINDOW_STEPS).angle_rad, n_steps=source.n_rows)
     return SequenceController(controller_params, prof.angle_rad)
@@ -224,6 +237,9 @@ def execute(opts: RunOptions, params: Params, out: str | Path | None = None, csv
     opts.check()
     source = build_source_of(opts.profile, opts.axis, opts.duration_s, opts.seed, params)
     streamed = stream_run or source.duration_s > stream.STREAM_ABOVE_S
+    if streamed and opts.controller == "firmware":
+        raise InputError(f"--controller firmware runs in one piece (the firmware holds the whole table): "
+                         f"no --stream, and at most {stream.STREAM_ABOVE_S:g} s")
     name = Path(opts.profile).stem if opts.profile not in NAMED_PROFILES else opts.profile
     out = check_out(Path(out) if out else Path("runs") / f"{name}_{opts.axis}_s{opts.seed}")  # before any work
     check_space(out, runs.run_bytes(source.duration_s, opts.trace_rate_hz, not opts.no_imu), f"a {source.duration_s:g} s run")
