@@ -106,6 +106,24 @@ def _convert(value: Any, type_name: Any, where: str) -> Any:
     raise TypeError(f"unsupported parameter type {t} at {where}")
 
 
+def load(cls: type[T], name: str, path: str | Path | None = None) -> T:
+    """The [NAME] table of a parameter file (default assets/params/NAME.toml) as a frozen cls, checked.
+
+    The one loader of the single-table parameter files (encoder, motor, mount,
+    imu): build() refuses unknown, missing and mistyped keys, then the
+    dataclass's own check(where) the values out of range. Every message names
+    the file and the table.
+    """
+    path = Path(path) if path is not None else default_path(name)
+    where = f"{path} [{name}]"
+    table = read_toml(path).get(name)
+    if table is None:
+        raise InputError(f"{path}: no [{name}] table")
+    params = build(cls, table, where)
+    params.check(where)
+    return params
+
+
 def as_dict(obj: Any) -> dict[str, Any]:
     """A parameter dataclass as plain JSON-ready data (tuples become lists)."""
     return json_ready(dataclasses.asdict(obj))

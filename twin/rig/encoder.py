@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, read_toml
+from twin.params import load
 
 TWO_PI = 2.0 * math.pi
 NOISE_BLOCK = 4096  # standard normals drawn per refill
@@ -48,6 +48,13 @@ class EncoderParams:
     inl_amplitude_rad: float
     inl_phase_rad: float
 
+    def check(self, where: str) -> None:
+        """Refuse values out of range, naming where (file and table)."""
+        if not 1 <= self.bits <= 30:
+            raise InputError(f"{where}: bits must be between 1 and 30, got {self.bits}")
+        if self.noise_rms_rad < 0 or self.inl_amplitude_rad < 0:
+            raise InputError(f"{where}: noise_rms_rad and inl_amplitude_rad must not be negative")
+
     @property
     def counts_per_rev(self) -> int:
         """Counts per revolution, 2**bits."""
@@ -60,31 +67,8 @@ class EncoderParams:
 
 
 def load_encoder(path: str | Path | None = None) -> EncoderParams:
-    """Load the encoder parameters.
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        TOML file with an ``[encoder]`` table; default assets/params/encoder.toml.
-
-    Returns
-    -------
-    EncoderParams
-        The checked parameters.
-
-    Raises
-    ------
-    InputError
-        Missing file, unknown or missing key, or a value out of range.
-    """
-    path = Path(path) if path is not None else default_path("encoder")
-    where = f"{path} [encoder]"
-    p = build(EncoderParams, read_toml(path).get("encoder"), where)
-    if not 1 <= p.bits <= 30:
-        raise InputError(f"{where}: bits must be between 1 and 30, got {p.bits}")
-    if p.noise_rms_rad < 0 or p.inl_amplitude_rad < 0:
-        raise InputError(f"{where}: noise_rms_rad and inl_amplitude_rad must not be negative")
-    return p
+    """The [encoder] table of path (default assets/params/encoder.toml), checked."""
+    return load(EncoderParams, "encoder", path)
 
 
 class Encoder:

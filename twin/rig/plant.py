@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import ASSETS_DIR, build, default_path, read_toml, require_positive
+from twin.params import ASSETS_DIR, load, require_positive
 
 # Paper, section V, eq. (16): the motor model identified on the rig from an
 # open-loop 1-10 Hz sweep, G(s) = EQ16_B0 / (s^2 + EQ16_A1 s + EQ16_A0), from the
@@ -94,6 +94,16 @@ class MotorParams:
     cogging_poles: int
     cogging_phase_rad: float
 
+    def check(self, where: str) -> None:
+        """Refuse values out of range, naming where (file and table)."""
+        for name in ("resistance_ohm", "inductance_h", "torque_constant_n_m_a",
+                     "driver_gain_v_per_unit", "supply_v", "rotor_inertia_kg_m2"):
+            require_positive(getattr(self, name), f"{where}: {name}")
+        for name in ("viscous_damping_n_m_s_rad", "coulomb_friction_n_m",
+                     "cogging_amplitude_n_m", "cogging_poles"):
+            if getattr(self, name) < 0:
+                raise InputError(f"{where}: {name} must not be negative, got {getattr(self, name)!r}")
+
 
 @dataclasses.dataclass(frozen=True)
 class MountParams:
@@ -113,63 +123,21 @@ class MountParams:
     imu_offset_m: tuple[float, float, float]
     board_mass_kg: float
 
+    def check(self, where: str) -> None:
+        """Refuse values out of range, naming where (file and table)."""
+        if len(self.imu_offset_m) != 3:
+            raise InputError(f"{where}: imu_offset_m must have 3 numbers (x, y, z), got {len(self.imu_offset_m)}")
+        require_positive(self.board_mass_kg, f"{where}: board_mass_kg")
+
 
 def load_motor(path: str | Path | None = None) -> MotorParams:
-    """Load the motor parameters.
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        TOML file with a ``[motor]`` table; default assets/params/motor.toml.
-
-    Returns
-    -------
-    MotorParams
-        The checked parameters.
-
-    Raises
-    ------
-    InputError
-        Missing file, unknown or missing key, or a value out of range.
-    """
-    path = Path(path) if path is not None else default_path("motor")
-    where = f"{path} [motor]"
-    p = build(MotorParams, read_toml(path).get("motor"), where)
-    for name in ("resistance_ohm", "inductance_h", "torque_constant_n_m_a",
-                 "driver_gain_v_per_unit", "supply_v", "rotor_inertia_kg_m2"):
-        require_positive(getattr(p, name), f"{where}: {name}")
-    for name in ("viscous_damping_n_m_s_rad", "coulomb_friction_n_m",
-                 "cogging_amplitude_n_m", "cogging_poles"):
-        if getattr(p, name) < 0:
-            raise InputError(f"{where}: {name} must not be negative, got {getattr(p, name)!r}")
-    return p
+    """The [motor] table of path (default assets/params/motor.toml), checked."""
+    return load(MotorParams, "motor", path)
 
 
 def load_mount(path: str | Path | None = None) -> MountParams:
-    """Load the IMU mounting parameters.
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        TOML file with a ``[mount]`` table; default assets/params/mount.toml.
-
-    Returns
-    -------
-    MountParams
-        The checked parameters.
-
-    Raises
-    ------
-    InputError
-        Missing file, unknown or missing key, or a value out of range.
-    """
-    path = Path(path) if path is not None else default_path("mount")
-    where = f"{path} [mount]"
-    p = build(MountParams, read_toml(path).get("mount"), where)
-    if len(p.imu_offset_m) != 3:
-        raise InputError(f"{where}: imu_offset_m must have 3 numbers (x, y, z), got {len(p.imu_offset_m)}")
-    require_positive(p.board_mass_kg, f"{where}: board_mass_kg")
-    return p
+    """The [mount] table of path (default assets/params/mount.toml), checked."""
+    return load(MountParams, "mount", path)
 
 
 def model_path(axis: str) -> Path:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, read_toml
+from twin.params import load
 
 # Allowed settings, from the open drivers named in assets/params/imu.toml.
 GYRO_RANGES_DPS = (250, 500, 1000, 2000)
@@ -162,34 +162,14 @@ class ImuParams:
     accel_misalignment_rad: tuple[float, ...] | None = None
     gyro_g_sensitivity_rad_s_per_m_s2_rows: tuple[float, ...] | None = None
 
+    def check(self, where: str) -> None:
+        """Refuse unsupported settings and negative error terms, naming where (file and table): check_imu."""
+        check_imu(self, where)
+
 
 def load_imu(path: str | Path | None = None) -> ImuParams:
-    """Load and check the IMU parameters.
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        TOML file with an ``[imu]`` table; default assets/params/imu.toml.
-
-    Returns
-    -------
-    ImuParams
-        The checked parameters.
-
-    Raises
-    ------
-    InputError
-        Missing file, unknown or missing key, an unsupported setting or a
-        negative error term; the message names the file and the key.
-    """
-    path = Path(path) if path is not None else default_path("imu")
-    where = f"{path} [imu]"
-    table = read_toml(path).get("imu")
-    if table is None:
-        raise InputError(f"{path}: no [imu] table")
-    params = build(ImuParams, table, where)
-    check_imu(params, where)
-    return params
+    """The [imu] table of path (default assets/params/imu.toml), checked: unsupported settings, negative error terms."""
+    return load(ImuParams, "imu", path)
 
 
 def check_imu(params: ImuParams, where: str = "ImuParams") -> None:
