@@ -15,7 +15,6 @@ import numpy as np
 
 from twin.sensor import imu, imu_config
 
-from twin.runfolder import euroc
 from twin.sensor.imu_config import STANDARD_GRAVITY_M_S2, ImuParams, accel_scale_m_s2, gyro_scale_rad_s
 from twin.runfolder import csvio
 from twin.cli import atomic_file
@@ -44,16 +43,16 @@ def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu_config.ImuPara
     (run_dir / IMU_DIR).mkdir(parents=True, exist_ok=True)
     if not csv:
         with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
-            f.write(euroc.sensor_yaml(params, t_bs))
+            f.write(sensor_yaml(params, t_bs))
         return
     (run_dir / GROUNDTRUTH_DIR).mkdir(parents=True, exist_ok=True)
     ts = samples.timestamps_ns()
 
     def sensor() -> None:
-        _write(run_dir / IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
-        _write(run_dir / IMU_DIR / "raw.csv", euroc.RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
+        _write(run_dir / IMU_DIR / "data.csv", EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
+        _write(run_dir / IMU_DIR / "raw.csv", RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
         with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
-            f.write(euroc.sensor_yaml(params, t_bs))
+            f.write(sensor_yaml(params, t_bs))
 
     def ground_truth() -> None:  # the largest file: on a thread of its own
         gt = [ts, *pose["p_RS_R"].T, *pose["q_RS"].T, *pose["v_RS_R"].T, *samples.gyro_bias_rad_s.T, *samples.accel_bias_m_s2.T]

@@ -17,49 +17,15 @@ import numpy as np
 from twin.cli import atomic_dir, check_out, check_space
 from twin.errors import InputError
 from twin.params import as_dict
-from twin.rig import loop, metrics, plant
+from twin.rig import loop, plant
 from twin.rig.controller import CONTROL_RATE_HZ, SequenceController
 from twin.rig.encoder import Encoder
 from twin.runfolder import csvio, euroc, runs, stream
 from twin.sea import profile, ship
 from twin.sea.chirp import chirp_command
 from twin.sea.profile import NAMED_PROFILES, build_source_of
-from twin.sensor import groundtruth, imu, imu_config
+from twin.sensor import imu, imu_config
 from twin.sim.rigparams import Params
-
-
-IMU_CHUNK_CYCLES = 10000  # feed the IMU model 1 s at a time (its per-call cost is ~0.1 ms)
-
-
-def synthesise_imu(trace: loop.Trace, params: imu_config.ImuParams, rng: np.random.Generator):
-    """The MAX21100's samples from MuJoCo's accelerometer and gyro rows at 10 kHz."""
-    model = imu.Max21100(params, rng, input_rate_hz=CONTROL_RATE_HZ)
-    t = trace.full_time_s
-    gyro, accel = trace.sensor("gyro"), trace.sensor("accel")
-    chunks = [model.process(t[i : i + IMU_CHUNK_CYCLES], gyro[i : i + IMU_CHUNK_CYCLES], accel[i : i + IMU_CHUNK_CYCLES])
-              for i in range(0, len(t), IMU_CHUNK_CYCLES)]
-    return imu.ImuSamples.concatenate(chunks), model
-
-
-def imu_outputs(model, trace: loop.Trace, params: imu_config.ImuParams, rng: np.random.Generator, ideal: bool, csv: bool = True):
-    """The IMU's samples and ground truth: (meta.json's "imu" entry, a writer of the mav0 files, the samples, the pose)."""
-    samples, imu_model = synthesise_imu(trace, params, rng)
-    frame = groundtruth.hinge_frame(model)
-    # The rotor's angle and rate at the IMU's own sample times (linear between 10 kHz rows).
-    full_t = trace.full_time_s
-    pose = groundtruth.imu_pose(
-        frame,
-        np.interp(samples.time_s, full_t, trace.sensor("rotor_angle")[:, 0]),
-        np.interp(samples.time_s, full_t, trace.sensor("rotor_rate")[:, 0]),
-    )
-    meta = {
-        "ideal": ideal,
-        "samples": len(samples),
-        "T_BS": frame["T_BS"],
-        "drawn_errors": imu_model.drawn_errors(),
-        "saturation": euroc.saturation_counts(samples),
-    }
-    return meta, lambda tmp: euroc.write_imu(tmp, samples, params, frame["T_BS"], pose, csv), samples, pose
 
 
 CONTROLLERS = ("reference", "firmware")  # the Python port (float64; compiled: the same bits), the firmware's float32 C
@@ -170,38 +136,25 @@ class Piece:
 
 def one_piece(opts: RunOptions, params: Params, prof: profile.MotionProfile, driver, show=None, fast="auto",
               csv: bool = True) -> Piece:
-    """The run with every 10 kHz row kept in memory (written by Piece.write)."""
+    """The run kept in memory (written by Piece.write): stream.drive, the streamed run's driver, into a MemorySink."""
     encoder_seed, imu_seed = np.random.SeedSequence(opts.seed).spawn(2)
     imu_params = imu_config.ideal(params.imu) if opts.ideal_imu else params.imu
     model = plant.build_model(opts.axis, params.motor, params.mount)
     encoder = Encoder(params.encoder, np.random.default_rng(encoder_seed))
-    trace = loop.run_loop(model, driver, encoder, params.motor, CONTROL_RATE_HZ // opts.trace_rate_hz,
-                          initial_angle_rad=float(prof.angle_rad[0]), progress=show, fast=fast)
+    sink = stream.MemorySink()
+    summary, imu_meta = stream.drive(model, driver, encoder, params.motor, CONTROL_RATE_HZ // opts.trace_rate_hz,
+                                     float(prof.angle_rad[0]), profile.InMemorySource(prof),
+                                     None if opts.no_imu else imu_params, np.random.default_rng(imu_seed), opts.ideal_imu,
+                                     CONTROL_RATE_HZ, sink, show, fast, windowed=False)
     if show and sys.stderr.isatty():
         print(file=sys.stderr)
-    if opts.profile == "chirp":
-        reference = np.full_like(trace.time_s, np.nan)
-        tracking = None
-    else:
-        reference = np.interp(trace.time_s, prof.time_s, prof.angle_rad)
-        full_ref = np.interp(trace.full_time_s, prof.time_s, prof.angle_rad)
-        tracking = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - full_ref)
-    imu_meta, write_imu, samples, pose = None, None, None, None
+    write_imu, samples, pose = None, None, None
     if not opts.no_imu:
-        imu_meta, write_imu, samples, pose = imu_outputs(model, trace, imu_params, np.random.default_rng(imu_seed),
-                                                         opts.ideal_imu, csv)
-    meta = run_meta(opts, prof, trace, tracking, imu_meta, params, params.run_controller(), imu_params)
-    trace_cols = {
-        "time_s": trace.time_s,
-        "reference_rad": reference,
-        "target_rad": trace.column("target_rad"),
-        "step_index": np.where(trace.column("step_index") < 0, np.nan, trace.column("step_index")),
-        "encoder_rad": trace.column("encoder_rad"),
-        "angle_rad": trace.column("angle_rad"),
-        "rate_rad_s": trace.column("rate_rad_s"),
-        "command": trace.column("command"),
-    }
-    return Piece(trace, meta, prof.columns(), trace_cols, samples, pose, write_imu)
+        samples, pose, t_bs = sink.samples(), sink.pose(), imu_meta["T_BS"]
+        write_imu = lambda tmp: euroc.write_imu(tmp, samples, imu_params, t_bs, pose, csv)  # noqa: E731
+    meta = run_meta(opts, prof, summary, sink.tracking(), imu_meta, params, params.run_controller(), imu_params)
+    trace_cols = dict(zip(runs.TRACE_COLUMNS, sink.trace_columns()))
+    return Piece(summary, meta, prof.columns(), trace_cols, samples, pose, write_imu)
 
 
 def check_table(opts: RunOptions, params: Params, source: profile.TableSource) -> None:
