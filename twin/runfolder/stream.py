@@ -42,7 +42,7 @@ from twin.sea.profile import TABLE_STEP_S
 CHUNK_CYCLES = 10000  # one second at 10 kHz: the IMU model's pieces, for both sinks
 WINDOW_STEPS = 128  # the controller's first window of the table; later ones are sized by iter_loop
 PROFILE_PIECE_ROWS = 100_000  # profile.csv written this many rows at a time
-STREAM_ABOVE_S = 300.0  # twin.run streams runs longer than this by itself (a one-piece run: ~0.8 GB at 300 s)
+STREAM_ABOVE_S = 300.0  # twin.run streams runs longer than this by itself (a one-piece run peaked at 572 MB for 290 s)
 
 
 @dataclass
