@@ -53,6 +53,12 @@ RUN = ["-m", "twin.run", "--duration", "0.5", "--quiet"]
 GARBAGE = bytes((i * 167 + 91) % 256 for i in range(3000))  # fixed bytes, not UTF-8 from the first
 
 
+def _allan(repo: Path) -> list[str]:
+    """The Allan command of REPO: tools/allan.py before it moved into the package, python -m twin.allan since."""
+    old = repo / "tools" / "allan.py"
+    return [str(old)] if old.exists() else ["-m", "twin.allan"]
+
+
 def cases(repo: Path):
     """(name, setup(folder), argv, expect 'refuse' | 'done'[, what a refusal must mention]).
 
@@ -123,7 +129,7 @@ def cases(repo: Path):
     yield ("11 import_log mapping map = 3", files(**{"log.csv": "time_s,theta\n0,0\n0.01,0.001\n", "m.toml": "map = 3\n"}),
            ["-m", "twin.import_log", "log.csv", "--mapping", "m.toml", "--out", "i"], "refuse")
     yield "11 filters evaluate a garbage manifest", files(**{"ds__manifest.json": GARBAGE}), ["-m", "twin.filters", "evaluate", "ds"], "refuse"
-    yield "11 allan a garbage CSV", files(**{"imu.csv": GARBAGE}), [str(repo / "tools" / "allan.py"), "imu.csv", "--out", "a"], "refuse"
+    yield "11 allan a garbage CSV", files(**{"imu.csv": GARBAGE}), [*_allan(repo), "imu.csv", "--out", "a"], "refuse"
     yield "11 run Ctrl-C while importing", files(), ["-m", "twin.run", "--quiet", "--out", "r", "#SIGINT 0.2"], "refuse"
     yield "12 run --duration 1e7", files(), ["-m", "twin.run", "--quiet", "--duration", "1e7", "--out", "r"], "refuse"
 
