@@ -22,8 +22,6 @@ from twin.rig.firmware_controller import FirmwareController
 from twin.sea.profile import build_profile
 from twin.sim.rigparams import load_params
 
-pytest.importorskip("ctypes")
-
 
 def _readings(profile: str, axis: str, seed: int) -> np.ndarray:
     """The encoder readings of a closed-loop reference run, every 10 kHz cycle: what the controller saw on the twin's rig."""

@@ -62,6 +62,11 @@ def _f32(values) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(values, dtype=np.float64).astype(np.float32))
 
 
+def _ptr(a: np.ndarray):
+    """A float32 array's data as the float * the C functions take."""
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_float))
+
+
 class FirmwareController:
     """The firmware's SequenceController (sc_* of sequence_controller.c) with the attributes the Python loop reads.
 
@@ -84,10 +89,8 @@ class FirmwareController:
         scalars = _f32([params.control_period_s, params.step_period_s, params.error_threshold_rad, params.velocity_period_s,
                         params.velocity_threshold_rad_s, params.mu1, params.mu2, params.command_limit])
         self._sc = ctypes.create_string_buffer(lib.sil_size())
-        f32p = ctypes.POINTER(ctypes.c_float)
-        ptr = lambda a: a.ctypes.data_as(f32p)  # noqa: E731
-        if not lib.sil_init(self._sc, ptr(scalars), len(self._speeds), ptr(self._speeds), ptr(self._kp), ptr(self._ki),
-                            ptr(self._tps), self.n, int(loop)):
+        if not lib.sil_init(self._sc, _ptr(scalars), len(self._speeds), _ptr(self._speeds), _ptr(self._kp), _ptr(self._ki),
+                            _ptr(self._tps), self.n, int(loop)):
             raise InputError("the firmware's sc_init refused these controller parameters (sc_check_params)")
         self._state = np.zeros(4, dtype=np.int64)  # cs, done, saturated_cycles, slip: written by each sil_step
         self._state_ptr = self._state.ctypes.data_as(ctypes.POINTER(ctypes.c_int64))

@@ -7,6 +7,7 @@ this module's execute / one_piece over RunOptions and a twin.Params.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 import time
 from collections.abc import Callable
@@ -151,7 +152,7 @@ def one_piece(opts: RunOptions, params: Params, prof: profile.MotionProfile, dri
     write_imu, samples, pose = None, None, None
     if not opts.no_imu:
         samples, pose, t_bs = sink.samples(), sink.pose(), imu_meta["T_BS"]
-        write_imu = lambda tmp: euroc.write_imu(tmp, samples, imu_params, t_bs, pose, csv)  # noqa: E731
+        write_imu = functools.partial(euroc.write_imu, samples=samples, params=imu_params, t_bs=t_bs, pose=pose, csv=csv)
     meta = run_meta(opts, prof, summary, sink.tracking(), imu_meta, params, params.run_controller(), imu_params)
     trace_cols = dict(zip(runs.TRACE_COLUMNS, sink.trace_columns()))
     return Piece(summary, meta, prof.columns(), trace_cols, samples, pose, write_imu)
