@@ -1,5 +1,6 @@
 """The compiled loop (twin/rig/_fastloop.c) against the pure-Python reference loop on the same inputs."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -22,20 +23,20 @@ NOISY = EncoderParams(bits=14, noise_rms_rad=1e-3, inl_amplitude_rad=5e-3, inl_p
 
 
 def assert_same(a: loop.Trace, b: loop.Trace):
-    """Identical cycles and step indices; every float within 1e-9 relative (in practice bit for bit)."""
+    """Identical cycles, step indices and every float, bit for bit."""
     assert (a.cycles, a.finished, a.slip_cycles, a.saturated_cycles) == (b.cycles, b.finished, b.slip_cycles, b.saturated_cycles)
     assert a.trace.shape == b.trace.shape and a.sensors.shape == b.sensors.shape
     np.testing.assert_array_equal(a.column("step_index"), b.column("step_index"))
-    np.testing.assert_allclose(a.trace, b.trace, rtol=1e-9, atol=0, equal_nan=True)
-    np.testing.assert_allclose(a.sensors, b.sensors, rtol=1e-9, atol=0)
+    np.testing.assert_array_equal(a.trace, b.trace)  # NaN (open loop's target) equals NaN here
+    np.testing.assert_array_equal(a.sensors, b.sensors)
 
 
-def both(make_driver, enc_params, axis="pitch", **kw):
-    model = plant.build_model(axis, MOTOR)
+def both(make_driver, enc_params, axis="pitch", motor=MOTOR, **kw):
+    model = plant.build_model(axis, motor)
     out = []
     for fast in (False, True):
         driver, enc = make_driver(), Encoder(enc_params, np.random.default_rng(7))
-        out.append((loop.run_loop(model, driver, enc, MOTOR, fast=fast, **kw), driver, enc))
+        out.append((loop.run_loop(model, driver, enc, motor, fast=fast, **kw), driver, enc))
     return out
 
 
@@ -51,6 +52,19 @@ def test_closed_loop_matches_python(enc_params, wave, axis):
     for name in ("cs", "apd", "cycles", "laps", "saturated_cycles", "integral", "rps", "prv_cp", "error", "mc", "tkp", "tki", "done"):
         assert getattr(ca, name) == getattr(cb, name), name
     assert ea.read(0.1234) == eb.read(0.1234)
+
+
+def test_waiting_and_saturated_steps_match_python():
+    """Friction that holds the rotor back: steps wait past their time (apd > sq_th, where Alg. 2's remaining
+    time is bounded, deviation 4) and the command saturates (anti-windup, deviation 6), in both loops alike."""
+    prof = profile.model_profile("pitch", "regular", 2.0, 1)
+    sticky = dataclasses.replace(MOTOR, coulomb_friction_n_m=0.01, cogging_amplitude_n_m=0.005)
+    weak = dataclasses.replace(PARAMS, command_limit=PARAMS.command_limit / 40)
+    (a, ca, _), (b, cb, _) = both(lambda: SequenceController(weak, prof.angle_rad), NOISY, motor=sticky,
+                                  initial_angle_rad=float(prof.angle_rad[0]))
+    assert a.slip_cycles > 1000 and a.saturated_cycles > 1000
+    assert_same(a, b)
+    assert (ca.integral, ca.tkp, ca.tki) == (cb.integral, cb.tkp, cb.tki)
 
 
 def test_looping_controller_and_max_cycles():
@@ -247,3 +261,18 @@ def test_fatal_mujoco_error_raises_like_the_python_loop(tmp_path, monkeypatch):
     # The process and the compiled loop are still fine.
     (a, _, _), (b, _, _) = both(lambda: SequenceController(PARAMS, np.full(20, 0.05)), load_encoder())
     assert_same(a, b)
+
+
+def test_the_loops_controller_is_the_firmwares():
+    """One C controller: the compiled loop includes firmware/core/sequence_controller.c (double precision)
+    and writes no controller of its own; the ctypes mirror matches the compiled struct (checked by load)."""
+    source = fastloop.SOURCE.read_text()
+    assert '#include "sequence_controller.c"' in source and "#define SC_DOUBLE" in source
+    assert "gains_at(" not in source.replace("sc_gains_at(", "") and "integral +" not in source
+    lib, _ = fastloop.load()
+    assert lib.sc_step and lib.sc_init and lib.sc_check_params  # the firmware's functions, in the loop's library
+    params = fastloop.ControllerParams(control_period_s=1e-4, step_period_s=1e-2, error_threshold_rad=1e-3,
+                                       velocity_period_s=1e-3, command_limit=1.0, gain_points=1)
+    assert lib.sc_check_params(params) is None
+    params.step_period_s = 1.0025e-2  # not a whole number of control periods: the firmware's own check
+    assert lib.sc_check_params(params) == b"step_period_s must be a whole number of control periods"

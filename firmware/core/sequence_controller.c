@@ -1,4 +1,5 @@
-/* The paper's sequence controller (Algorithms 1 and 2), float32 C port.
+/* The paper's sequence controller (Algorithms 1 and 2) in C: the target's float32
+ * build and the twin's float64 one (SC_DOUBLE, sequence_controller.h).
  *
  * Read beside twin/rig/controller.py: sc_step() is SequenceController.step(),
  * sc_update_pi_parameter() is update_pi_parameter(), sc_gains_at() is
@@ -32,8 +33,9 @@
  * float32 versus the Python port's float64: two expressions differ in form,
  * not in value, to keep float32 close to the port's float64 where a plain
  * float32 evaluation would drift: T_s (see sc_update_pi_parameter) and the
- * integral's running sum (compensated, see compensated_add). Everything else
- * is the same operation on float32 operands. Build with -ffp-contract=off (the Makefile
+ * integral's running sum (compensated, see integral_add). Everything else
+ * is the same operation on float32 operands. The SC_DOUBLE build takes the
+ * port's form of both, so that it is the port to the last bit. Build with -ffp-contract=off (the Makefile
  * does) so that the Cortex-M4's fused multiply-add does not round `tkp * error
  * + tki * integral` differently from the host build.
  */
@@ -64,30 +66,30 @@ void sc_default_params(ControllerParams *p)
     p->command_limit = TWIN_COMMAND_LIMIT;
     p->gain_points = TWIN_GAIN_POINTS;
     for (uint32_t i = 0; i < SC_MAX_GAIN_POINTS; i++) {
-        p->speeds_rad_s[i] = i < TWIN_GAIN_POINTS ? speeds[i] : 0.0f;
-        p->kp_per_rad[i] = i < TWIN_GAIN_POINTS ? kp[i] : 0.0f;
-        p->ki_per_rad_s[i] = i < TWIN_GAIN_POINTS ? ki[i] : 0.0f;
+        p->speeds_rad_s[i] = i < TWIN_GAIN_POINTS ? speeds[i] : 0;
+        p->kp_per_rad[i] = i < TWIN_GAIN_POINTS ? kp[i] : 0;
+        p->ki_per_rad_s[i] = i < TWIN_GAIN_POINTS ? ki[i] : 0;
     }
 }
 #endif /* SC_NO_DEFAULTS */
 
 /* round(x) for x >= 0, as Python's round() for the cycle counts (ties do not
  * occur: the ratios are whole numbers up to float rounding). */
-static uint32_t round_cycles(float x)
+static uint32_t round_cycles(sc_real x)
 {
-    return (uint32_t)(x + 0.5f);
+    return (uint32_t)(x + SC_LIT(0.5));
 }
 
 const char *sc_check_params(const ControllerParams *p)
 {
     /* !(x > 0) also refuses NaN. */
-    if (!(p->control_period_s > 0.0f) || !(p->step_period_s > 0.0f) || !(p->velocity_period_s > 0.0f))
+    if (!(p->control_period_s > 0) || !(p->step_period_s > 0) || !(p->velocity_period_s > 0))
         return "periods must be positive";
-    if (!(p->error_threshold_rad > 0.0f))
+    if (!(p->error_threshold_rad > 0))
         return "error_threshold_rad must be positive";
-    if (!(p->command_limit > 0.0f))
+    if (!(p->command_limit > 0))
         return "command_limit must be positive";
-    if (!(p->velocity_threshold_rad_s >= 0.0f) || !isfinite(p->mu1) || !isfinite(p->mu2))
+    if (!(p->velocity_threshold_rad_s >= 0) || !isfinite(p->mu1) || !isfinite(p->mu2))
         return "velocity_threshold_rad_s, mu1 or mu2 not valid";
     if (p->gain_points < 1u || p->gain_points > SC_MAX_GAIN_POINTS)
         return "gain_points out of range";
@@ -103,12 +105,12 @@ const char *sc_check_params(const ControllerParams *p)
         return "step and velocity periods must be at least one control period";
     /* load_controller's check: a whole number of control periods per step (to 1e-12 s
      * there; float32 holds 0.01 s to 1e-9 s, so the check is relative here). */
-    if (fabsf((float)sq_th * p->control_period_s - p->step_period_s) > 1e-5f * p->step_period_s)
+    if (SC_FABS((sc_real)sq_th * p->control_period_s - p->step_period_s) > SC_LIT(1e-5) * p->step_period_s)
         return "step_period_s must be a whole number of control periods";
     return NULL;
 }
 
-bool sc_init(SequenceController *sc, const ControllerParams *p, const float *tps, uint32_t n, bool loop)
+bool sc_init(SequenceController *sc, const ControllerParams *p, const sc_real *tps, uint32_t n, bool loop)
 {
     if (tps == NULL || n < 2u || sc_check_params(p) != NULL)
         return false;
@@ -116,6 +118,7 @@ bool sc_init(SequenceController *sc, const ControllerParams *p, const float *tps
     sc->tps = tps;
     sc->n = n;
     sc->loop = loop;
+    sc->tps_base = 0;
     sc->dt = p->control_period_s;
     sc->sq_th = round_cycles(p->step_period_s / p->control_period_s);
     sc->vel_cycles = round_cycles(p->velocity_period_s / p->control_period_s);
@@ -126,13 +129,13 @@ bool sc_init(SequenceController *sc, const ControllerParams *p, const float *tps
     }
     sc->cs = 0;
     sc->apd = 0;
-    sc->integral = 0.0f;
-    sc->integral_c = 0.0f;
-    sc->rps = 0.0f;
-    sc->prv_cp = 0.0f;
+    sc->integral = 0;
+    sc->integral_c = 0;
+    sc->rps = 0;
+    sc->prv_cp = 0;
     sc->has_prv_cp = false;
-    sc->error = 0.0f;
-    sc->mc = 0.0f;
+    sc->error = 0;
+    sc->mc = 0;
     sc->cycles = 0;
     sc->laps = 0;
     sc->saturated_cycles = 0;
@@ -152,10 +155,10 @@ int32_t sc_slip_cycles(const SequenceController *sc)
     return (int32_t)(sc->cycles - on_time);
 }
 
-void sc_gains_at(const SequenceController *sc, float speed_rad_s, float *kp, float *ki)
+void sc_gains_at(const SequenceController *sc, sc_real speed_rad_s, sc_real *kp, sc_real *ki)
 {
-    float v = fabsf(speed_rad_s);
-    const float *s = sc->p.speeds_rad_s;
+    sc_real v = SC_FABS(speed_rad_s);
+    const sc_real *s = sc->p.speeds_rad_s;
     uint32_t last = sc->p.gain_points - 1u;
     if (v <= s[0]) {
         *kp = sc->kp[0];
@@ -177,65 +180,77 @@ void sc_gains_at(const SequenceController *sc, float speed_rad_s, float *kp, flo
             lo = mid + 1u;
     }
     uint32_t i = lo;
-    float f = (v - s[i - 1u]) / (s[i] - s[i - 1u]);
+    sc_real f = (v - s[i - 1u]) / (s[i] - s[i - 1u]);
     *kp = sc->kp[i - 1u] + f * (sc->kp[i] - sc->kp[i - 1u]);
     *ki = sc->ki[i - 1u] + f * (sc->ki[i] - sc->ki[i - 1u]);
 }
 
-void sc_update_pi_parameter(SequenceController *sc, float cp)
+void sc_update_pi_parameter(SequenceController *sc, sc_real cp)
 {
+#ifdef SC_DOUBLE
+    /* Deviation 4 as the Python port writes it: max(step_period_s - apd * dt, dt),
+     * which keeps the first operand when the two are equal. */
+    sc_real a = sc->p.step_period_s - (sc_real)sc->apd * sc->dt;
+    sc_real remaining_s = a >= sc->dt ? a : sc->dt;
+#else
     /* Deviation 4. Python writes step_period_s - apd * dt, exact enough in float64;
      * in float32 that difference cancels (0.0100 - 0.0099 leaves 1e-4 with the
      * rounding error of 0.0099, 5e-6 relative), which could flip the v_th test
      * below against the Python port. (sq_th - apd) * dt is the same value with one
      * rounding. apd > sq_th while a step waits: the bound then gives dt. */
-    float remaining_s = sc->apd < sc->sq_th ? (float)(sc->sq_th - sc->apd) * sc->dt : 0.0f;
+    sc_real remaining_s = sc->apd < sc->sq_th ? (sc_real)(sc->sq_th - sc->apd) * sc->dt : 0;
     if (remaining_s < sc->dt)
         remaining_s = sc->dt;
-    float slope = (sc->tps[sc->cs] - cp) / remaining_s;
-    if (fabsf(slope - sc->rps) > sc->p.velocity_threshold_rad_s)
+#endif
+    sc_real slope = (sc->tps[sc->cs - sc->tps_base] - cp) / remaining_s;
+    if (SC_FABS(slope - sc->rps) > sc->p.velocity_threshold_rad_s)
         sc_gains_at(sc, slope, &sc->tkp, &sc->tki); /* deviation 5 */
 }
 
-/* sum + x with Kahan's compensation: *comp carries the low-order part the float32
- * sum dropped. Why: while a step waits for its threshold the integral adds the
- * same error for thousands of cycles, and a plain float32 sum of n terms drifts
- * by up to n/2 ulps (1.2e-5 relative after 1800 cycles, measured against the
- * float64 port in tools/firmware_replay.py's never_reaches_threshold case);
- * compensated, it stays within about 2 ulps of the exact sum however long the
- * step waits. Four float adds; needs strict IEEE evaluation (no -ffast-math). */
-static float compensated_add(float sum, float *comp, float x)
+/* int = int + error. In float32, sum + x with Kahan's compensation: *comp
+ * carries the low-order part the float32 sum dropped. Why: while a step waits
+ * for its threshold the integral adds the same error for thousands of cycles,
+ * and a plain float32 sum of n terms drifts by up to n/2 ulps (1.2e-5 relative
+ * after 1800 cycles, measured against the float64 port in
+ * tools/firmware_replay.py's never_reaches_threshold case); compensated, it
+ * stays within about 2 ulps of the exact sum however long the step waits. Four float adds; needs strict IEEE evaluation (no -ffast-math). */
+static sc_real integral_add(sc_real sum, sc_real *comp, sc_real x)
 {
-    float y = x - *comp;
-    float t = sum + y;
+#ifdef SC_DOUBLE
+    (void)comp; /* the Python port's plain float64 sum; *comp stays 0 */
+    return sum + x;
+#else
+    sc_real y = x - *comp;
+    sc_real t = sum + y;
     *comp = (t - sum) - y;
     return t;
+#endif
 }
 
-float sc_step(SequenceController *sc, float cp)
+sc_real sc_step(SequenceController *sc, sc_real cp)
 {
-    float error = sc->tps[sc->cs] - cp;
+    sc_real error = sc->tps[sc->cs - sc->tps_base] - cp;
     if (error <= sc->p.error_threshold_rad && sc->apd >= sc->sq_th) { /* line 17, signed as printed */
         sc->cs += 1u;
         sc->apd = 0;
-        sc->integral = 0.0f;
-        sc->integral_c = 0.0f;
+        sc->integral = 0;
+        sc->integral_c = 0;
     }
-    float integral_c = sc->integral_c;
-    float integral = compensated_add(sc->integral, &integral_c, error); /* int = int + error */
+    sc_real integral_c = sc->integral_c;
+    sc_real integral = integral_add(sc->integral, &integral_c, error); /* int = int + error */
     if (sc->apd % sc->vel_cycles == 0u) { /* deviation 2 */
         if (sc->has_prv_cp)
-            sc->rps = (cp - sc->prv_cp) / ((float)sc->vel_cycles * sc->dt); /* deviation 3 */
+            sc->rps = (cp - sc->prv_cp) / ((sc_real)sc->vel_cycles * sc->dt); /* deviation 3 */
         sc->prv_cp = cp;
         sc->has_prv_cp = true;
         sc_update_pi_parameter(sc, cp);
     }
-    float mc = sc->tkp * error + sc->tki * integral;
-    float limit = sc->p.command_limit;
+    sc_real mc = sc->tkp * error + sc->tki * integral;
+    sc_real limit = sc->p.command_limit;
     if (mc > limit || mc < -limit) { /* Constrained(mc), deviation 6 */
-        mc = mc > 0.0f ? limit : -limit;
+        mc = mc > 0 ? limit : -limit;
         sc->saturated_cycles += 1u;
-        if ((error > 0.0f) == (mc > 0.0f)) {
+        if ((error > 0) == (mc > 0)) {
             integral = sc->integral; /* do not wind further into the limit */
             integral_c = sc->integral_c;
         }

@@ -1,13 +1,15 @@
 /* The twin's 10 kHz loop in C: encoder -> controller -> driver gain -> mj_step -> record.
  *
- * A float64 transcription of twin/rig/encoder.py (Encoder.counts/read),
- * twin/rig/controller.py (SequenceController.step, Algorithms 1-2 with the
- * documented deviations) and twin/rig/loop.py (run_loop, CommandPlayback).
- * The Python port stays the reference: every expression below repeats the
- * Python one operation for operation, in the same order, in double precision,
- * so the two paths agree to the last bit (tests/test_fastloop.py holds them
- * to it). It is built with -ffp-contract=off so that the compiler cannot fuse
- * a multiply and an add into an FMA, which would round differently from Python.
+ * The controller is the firmware's own, firmware/core/sequence_controller.c,
+ * compiled here in double precision (SC_DOUBLE): the one C controller, which
+ * in that build repeats the Python port (twin/rig/controller.py) operation for
+ * operation. The rest is a float64 transcription of twin/rig/encoder.py
+ * (Encoder.read) and twin/rig/loop.py (run_loop, CommandPlayback). The Python
+ * port stays the reference: every expression repeats the Python one, in the
+ * same order, in double precision, so the two paths agree to the last bit
+ * (tests/test_fastloop.py holds them to it). It is built with
+ * -ffp-contract=off so that the compiler cannot fuse a multiply and an add
+ * into an FMA, which would round differently from Python.
  *
  * No MuJoCo header is needed: twin/rig/fastloop.py passes the mj_step entry point
  * of the libmujoco the Python bindings loaded, the mjModel / mjData addresses,
@@ -15,30 +17,25 @@
  * The loop runs one chunk [k, k_end) per call so that Python can report
  * progress, refill encoder noise, and stream long runs to disk between chunks.
  */
+#define SC_DOUBLE
+#define SC_NO_DEFAULTS /* the twin passes every parameter; no generated header */
+#define SC_MAX_GAIN_POINTS 256u /* the twin's gain tables may be finer than the device's 32 points */
+#include "sequence_controller.c"
+
 #include <math.h>
 #include <setjmp.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
 typedef void (*mj_step_fn)(const void *m, void *d);
 typedef void (*mj_error_fn)(const char *msg);
 
-/* Mirrors of the Python objects' state; twin/rig/fastloop.py declares the same
- * layouts with ctypes and copies the state back into the Python objects. */
+/* Open loop (CommandPlayback): when set, the commands replace the controller. */
 typedef struct {
-    /* ControllerParams, as SequenceController uses them */
-    double dt, step_period, er_th, v_th, limit;
-    int64_t sq_th, vel_cycles, n_speeds, n, loop;
-    const double *speeds, *kp, *ki, *tps; /* kp, ki already scaled by mu1, mu2 (and dt) */
-    /* SequenceController state */
-    int64_t cs, apd, has_prv_cp, cycles, laps, saturated_cycles, done;
-    double integral, rps, prv_cp, error, mc, tkp, tki;
-    /* open loop (CommandPlayback): playback != NULL replaces the controller */
-    const double *playback;
-    int64_t n_playback;
-    /* tps holds table entries [tps_base, ...): a long run's window (SequenceController.slide) */
-    int64_t tps_base;
-} controller_t;
+    const double *mc;
+    int64_t n, done;
+} playback_t;
 
 typedef struct {
     double per_step, step, noise, inl, inl_phase;
@@ -93,84 +90,32 @@ static double encoder_read(const encoder_t *e, double angle, const double *noise
     return (double)(c >= e->half ? c - e->n : c) * e->step;
 }
 
-/* SequenceController.gains_at: interpolation on |speed|, clamped to the table. */
-static void gains_at(const controller_t *c, double speed, double *kp, double *ki)
+/* The offsets of the SequenceController fields that twin/rig/fastloop.py mirrors with
+ * ctypes, in its order, and the struct's size last: it checks its layout against them. */
+#define FIELD(name) offsetof(SequenceController, name),
+size_t twin_controller_layout(size_t *out, size_t room)
 {
-    double v = fabs(speed);
-    const double *s = c->speeds;
-    int64_t last = c->n_speeds - 1;
-    if (v <= s[0]) {
-        *kp = c->kp[0];
-        *ki = c->ki[0];
-        return;
-    }
-    if (v >= s[last]) {
-        *kp = c->kp[last];
-        *ki = c->ki[last];
-        return;
-    }
-    int64_t i = 1; /* bisect_right: first index with s[i] > v */
-    while (s[i] <= v)
-        i++;
-    double f = (v - s[i - 1]) / (s[i] - s[i - 1]);
-    *kp = c->kp[i - 1] + f * (c->kp[i] - c->kp[i - 1]);
-    *ki = c->ki[i - 1] + f * (c->ki[i] - c->ki[i - 1]);
+    static const size_t layout[] = {
+        FIELD(p.control_period_s) FIELD(p.gain_points) FIELD(p.speeds_rad_s) FIELD(p.ki_per_rad_s)
+        FIELD(tps) FIELD(n) FIELD(loop) FIELD(tps_base) FIELD(dt) FIELD(sq_th) FIELD(vel_cycles) FIELD(kp) FIELD(ki)
+        FIELD(cs) FIELD(apd) FIELD(integral) FIELD(integral_c) FIELD(rps) FIELD(prv_cp) FIELD(has_prv_cp)
+        FIELD(error) FIELD(mc) FIELD(tkp) FIELD(tki) FIELD(cycles) FIELD(laps) FIELD(saturated_cycles)
+        FIELD(done) sizeof(SequenceController)};
+    size_t n = sizeof layout / sizeof layout[0];
+    for (size_t i = 0; i < n && i < room; i++)
+        out[i] = layout[i];
+    return n;
 }
-
-/* SequenceController.step. */
-static double controller_step(controller_t *c, double cp)
-{
-    double error = c->tps[c->cs - c->tps_base] - cp;
-    if (error <= c->er_th && c->apd >= c->sq_th) { /* line 17, signed as printed */
-        c->cs += 1;
-        c->apd = 0;
-        c->integral = 0.0;
-    }
-    double integral = c->integral + error;
-    if (c->apd % c->vel_cycles == 0) {
-        if (c->has_prv_cp)
-            c->rps = (cp - c->prv_cp) / ((double)c->vel_cycles * c->dt);
-        c->prv_cp = cp;
-        c->has_prv_cp = 1;
-        /* update_pi_parameter; Python's max(a, b) keeps a when they are equal */
-        double a = c->step_period - (double)c->apd * c->dt;
-        double remaining = a >= c->dt ? a : c->dt;
-        double slope = (c->tps[c->cs - c->tps_base] - cp) / remaining;
-        if (fabs(slope - c->rps) > c->v_th)
-            gains_at(c, slope, &c->tkp, &c->tki);
-    }
-    double mc = c->tkp * error + c->tki * integral;
-    double limit = c->limit;
-    if (mc > limit || mc < -limit) {
-        mc = mc > 0 ? limit : -limit;
-        c->saturated_cycles += 1;
-        if ((error > 0) == (mc > 0))
-            integral = c->integral;
-    }
-    c->integral = integral;
-    c->error = error;
-    c->mc = mc;
-    c->apd += 1;
-    c->cycles += 1;
-    if (c->cs >= c->n - 1 && c->apd >= c->sq_th) {
-        if (c->loop) {
-            c->cs = 0;
-            c->apd = 0;
-            c->laps += 1;
-        } else {
-            c->done = 1;
-        }
-    }
-    return mc;
-}
+#undef FIELD
 
 /* run_loop's body for cycles k0 .. k_end-1 (or until done).
+ * c: the controller, or pb when pb->mc != NULL (open loop).
  * noise: the encoder's next values, one per cycle of this chunk (NULL when off).
  * sens: nsensordata doubles per cycle of this chunk; rec: 7 doubles per traced
  * cycle, *n_rec set to the rows written. Returns the cycle index reached, or
  * -1 after a fatal MuJoCo error in mj_step (message: twin_last_error(); *n_rec
  * and *k_failed then say how far the chunk got; the mjData is as MuJoCo left it). */
-int64_t twin_loop_chunk(const loop_t *L, controller_t *c, const encoder_t *e, const double *noise,
+int64_t twin_loop_chunk(const loop_t *L, SequenceController *c, playback_t *pb, const encoder_t *e, const double *noise,
                         int64_t k0, int64_t k_end, double *sens, double *rec, int64_t *n_rec, int64_t *k_failed)
 {
     const int64_t nsd = L->nsensordata;
@@ -188,17 +133,18 @@ int64_t twin_loop_chunk(const loop_t *L, controller_t *c, const encoder_t *e, co
         return -1;
     }
     *L->user_error = on_mujoco_error;
-    while (k < k_end && !c->done) {
+    const int open_loop = pb->mc != NULL;
+    while (k < k_end && !(open_loop ? pb->done : c->done)) {
         double angle = L->qpos[0];
         double cp = encoder_read(e, angle, noise, k - k0);
         double mc, target, cs;
-        if (c->playback) { /* CommandPlayback.step */
-            mc = c->playback[k];
-            c->done = k + 1 >= c->n_playback;
+        if (open_loop) { /* CommandPlayback.step */
+            mc = pb->mc[k];
+            pb->done = k + 1 >= pb->n;
             target = NAN;
             cs = -1.0;
         } else {
-            mc = controller_step(c, cp);
+            mc = sc_step(c, cp);
             target = c->tps[c->cs - c->tps_base];
             cs = (double)c->cs;
         }

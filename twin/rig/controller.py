@@ -4,8 +4,10 @@ Every control cycle (10 kHz, section V) reads the encoder angle cp, compares
 it with the current table target tps[cs], advances to the next step once the
 step's time has passed and the error is small, and drives the motor with a PI
 whose gains are re-scheduled every 1 ms from the speed needed to reach the
-target on time (Algorithm 2). The firmware (firmware/) runs the same
-operations in the same order in float32.
+target on time (Algorithm 2). firmware/core/sequence_controller.c runs the
+same operations in the same order: in float32 on the STM32F405, and in float64
+in the twin's compiled loop (twin/rig/_fastloop.c), where it is this port bit
+for bit.
 
 Deviations from the printed pseudo-code (docs/design.md, Controller semantics),
 each the evident intent of a slip in print:

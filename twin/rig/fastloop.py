@@ -24,24 +24,76 @@ from pathlib import Path
 import mujoco
 
 SOURCE = Path(__file__).with_name("_fastloop.c")
+# The controller the loop includes: the firmware's own (the repository's firmware/core).
+FIRMWARE_CORE = Path(__file__).resolve().parents[2] / "firmware" / "core"
+CONTROLLER_SOURCES = tuple(FIRMWARE_CORE / n for n in ("sequence_controller.c", "sequence_controller.h"))
 # -ffp-contract=off: no fused multiply-add, so each operation rounds as Python's does.
-CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+# -Wl,-Bsymbolic: a library's calls to its own functions stay inside it (the loop's double sc_step
+# and the software-in-the-loop's float one have the same names).
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared", "-Wl,-Bsymbolic"]
 
 
 class FastLoopUnavailable(RuntimeError):
     """The compiled loop cannot be built or loaded (no C compiler, or it failed)."""
 
 
-class Controller(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("dt", "step_period", "er_th", "v_th", "limit")] + [
-        (n, ctypes.c_int64) for n in ("sq_th", "vel_cycles", "n_speeds", "n", "loop")
-    ] + [(n, ctypes.POINTER(ctypes.c_double)) for n in ("speeds", "kp", "ki", "tps")] + [
-        (n, ctypes.c_int64) for n in ("cs", "apd", "has_prv_cp", "cycles", "laps", "saturated_cycles", "done")
-    ] + [(n, ctypes.c_double) for n in ("integral", "rps", "prv_cp", "error", "mc", "tkp", "tki")] + [
-        ("playback", ctypes.POINTER(ctypes.c_double)),
-        ("n_playback", ctypes.c_int64),
-        ("tps_base", ctypes.c_int64),
+# The twin's build of firmware/core/sequence_controller.c (SC_DOUBLE, _fastloop.c's defines).
+MAX_GAIN_POINTS = 256
+_GAINS = ctypes.c_double * MAX_GAIN_POINTS
+
+
+class ControllerParams(ctypes.Structure):
+    """sequence_controller.h's ControllerParams with sc_real = double."""
+
+    _fields_ = [(n, ctypes.c_double) for n in (
+        "control_period_s", "step_period_s", "error_threshold_rad", "velocity_period_s",
+        "velocity_threshold_rad_s", "mu1", "mu2", "command_limit")] + [
+        ("gain_points", ctypes.c_uint32),
+        ("speeds_rad_s", _GAINS), ("kp_per_rad", _GAINS), ("ki_per_rad_s", _GAINS),
     ]
+
+
+class Controller(ctypes.Structure):
+    """sequence_controller.h's SequenceController with sc_real = double; load() checks the layout against the C one."""
+
+    _fields_ = [
+        ("p", ControllerParams),
+        ("tps", ctypes.POINTER(ctypes.c_double)), ("n", ctypes.c_uint32), ("loop", ctypes.c_bool),
+        ("tps_base", ctypes.c_uint32), ("dt", ctypes.c_double),
+        ("sq_th", ctypes.c_uint32), ("vel_cycles", ctypes.c_uint32), ("kp", _GAINS), ("ki", _GAINS),
+        ("cs", ctypes.c_uint32), ("apd", ctypes.c_uint32),
+    ] + [(n, ctypes.c_double) for n in ("integral", "integral_c", "rps", "prv_cp")] + [
+        ("has_prv_cp", ctypes.c_bool),
+    ] + [(n, ctypes.c_double) for n in ("error", "mc", "tkp", "tki")] + [
+        (n, ctypes.c_uint32) for n in ("cycles", "laps", "saturated_cycles")] + [("done", ctypes.c_bool)]
+
+
+# The fields twin_controller_layout reports, in its order (then the size).
+_LAYOUT = ("p.control_period_s", "p.gain_points", "p.speeds_rad_s", "p.ki_per_rad_s", "tps", "n", "loop", "tps_base", "dt", "sq_th",
+           "vel_cycles", "kp", "ki", "cs", "apd", "integral", "integral_c", "rps", "prv_cp", "has_prv_cp", "error",
+           "mc", "tkp", "tki", "cycles", "laps", "saturated_cycles", "done")
+
+
+def _offset(cls, dotted: str) -> int:
+    offset = 0
+    for name in dotted.split("."):
+        field = getattr(cls, name)
+        offset += field.offset
+        cls = dict(cls._fields_)[name]
+    return offset
+
+
+def _check_layout(lib) -> None:
+    """The ctypes mirror must match the compiled struct field for field (a mismatch would read garbage)."""
+    out = (ctypes.c_size_t * 64)()
+    n = lib.twin_controller_layout(out, 64)
+    ours = [_offset(Controller, f) for f in _LAYOUT] + [ctypes.sizeof(Controller)]
+    if list(out[:n]) != ours:
+        raise FastLoopUnavailable(f"the compiled controller's layout {list(out[:n])} is not fastloop.Controller's {ours}")
+
+
+class Playback(ctypes.Structure):
+    _fields_ = [("mc", ctypes.POINTER(ctypes.c_double)), ("n", ctypes.c_int64), ("done", ctypes.c_int64)]
 
 
 class EncoderState(ctypes.Structure):
@@ -189,10 +241,21 @@ def load():
     """(the loaded library, the address of mj_step): built and opened once per process."""
     global _lib, _mj_step_addr, _user_error_addr
     if _lib is None:
-        lib = ctypes.CDLL(str(build()))
+        if not all(p.is_file() for p in CONTROLLER_SOURCES):
+            raise FastLoopUnavailable(f"the compiled loop needs the repository's firmware/core (its controller, "
+                                      f"not found in {FIRMWARE_CORE})")
+        lib = ctypes.CDLL(str(build(SOURCE, include_dirs=(FIRMWARE_CORE,), depends=CONTROLLER_SOURCES)))
+        lib.twin_controller_layout.restype = ctypes.c_size_t
+        lib.twin_controller_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t), ctypes.c_size_t]
+        _check_layout(lib)
+        lib.sc_check_params.restype = ctypes.c_char_p
+        lib.sc_check_params.argtypes = [ctypes.POINTER(ControllerParams)]
+        lib.sc_init.restype = ctypes.c_bool
+        lib.sc_init.argtypes = [ctypes.POINTER(Controller), ctypes.POINTER(ControllerParams), ctypes.POINTER(ctypes.c_double),
+                                ctypes.c_uint32, ctypes.c_bool]
         f = lib.twin_loop_chunk
         f.restype = ctypes.c_int64
-        f.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Controller), ctypes.POINTER(EncoderState),
+        f.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Controller), ctypes.POINTER(Playback), ctypes.POINTER(EncoderState),
                       ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
                       ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_int64)]
         lib.twin_last_error.restype = ctypes.c_char_p

@@ -27,9 +27,6 @@ from twin.errors import InputError
 from twin.rig.controller import ControllerParams
 
 SOURCE = Path(__file__).with_name("_firmware_sil.c")
-# The firmware's sources: the repository's firmware/core (not part of an installed package).
-FIRMWARE_CORE = Path(__file__).resolve().parents[2] / "firmware" / "core"
-CONTROLLER_SOURCES = ("sequence_controller.c", "sequence_controller.h")
 _LIB = None
 
 
@@ -38,13 +35,12 @@ def _load():
     if _LIB is None:
         from twin.rig import fastloop
 
-        missing = [n for n in CONTROLLER_SOURCES if not (FIRMWARE_CORE / n).is_file()]
+        missing = [p.name for p in fastloop.CONTROLLER_SOURCES if not p.is_file()]
         if missing:
             raise InputError(f"--controller firmware needs the repository's firmware/core ({', '.join(missing)} not found "
-                             f"in {FIRMWARE_CORE}): run it from a clone of the repository")
+                             f"in {fastloop.FIRMWARE_CORE}): run it from a clone of the repository")
         try:
-            path = fastloop.build(SOURCE, include_dirs=(FIRMWARE_CORE,),
-                                  depends=tuple(FIRMWARE_CORE / n for n in CONTROLLER_SOURCES))
+            path = fastloop.build(SOURCE, include_dirs=(fastloop.FIRMWARE_CORE,), depends=fastloop.CONTROLLER_SOURCES)
         except fastloop.FastLoopUnavailable as exc:
             raise InputError(f"--controller firmware: {exc}") from None
         lib = ctypes.CDLL(str(path))

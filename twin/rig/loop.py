@@ -334,29 +334,18 @@ class _CompiledStepper:
             return a.ctypes.data_as(dbl)
 
         self._keep = []  # arrays whose memory the C structures point into, alive as long as this stepper
-        c = self.c = fastloop.Controller()
+        self.c = fastloop.Controller()
+        self.pb = fastloop.Playback()
         if isinstance(controller, SequenceController):
             self.nominal = controller.n * controller.p.step_cycles
-            p = controller.p
-            arrays = [np.array(x, dtype=np.float64) for x in (controller._speeds, controller._kp, controller._ki, controller.tps)]
-            self._keep += arrays
-            c.speeds, c.kp, c.ki, c.tps = (ptr(a) for a in arrays)
-            c.dt, c.step_period, c.er_th = controller._dt, p.step_period_s, p.error_threshold_rad
-            c.v_th, c.limit = p.velocity_threshold_rad_s, p.command_limit
-            c.sq_th, c.vel_cycles, c.n_speeds = controller._sq_th, controller._vel_cycles, len(arrays[0])
-            c.n, c.loop, c.tps_base = controller.n, int(controller.loop), controller.tps_base
-            for name in _CONTROLLER_STATE:
-                setattr(c, name, getattr(controller, name))
-            c.has_prv_cp = controller.prv_cp is not None
-            c.prv_cp = controller.prv_cp if controller.prv_cp is not None else 0.0
-            c.done = int(controller.done)
+            self._start_controller(fastloop, controller)
         else:  # CommandPlayback: the C loop indexes the commands by the loop's cycle, as k counts from 0
             self.nominal = controller.n_cycles
             if controller.k != 0:
                 raise ValueError("the compiled loop plays a CommandPlayback from its first command")
             mc = np.array(controller._mc, dtype=np.float64)
             self._keep.append(mc)
-            c.playback, c.n_playback, c.done = ptr(mc), len(mc), int(controller.done)
+            self.pb.mc, self.pb.n, self.pb.done = ptr(mc), len(mc), int(controller.done)
         self.e = fastloop.EncoderState(per_step=encoder._per_step, step=encoder._step, noise=encoder._noise, inl=encoder._inl,
                                        inl_phase=encoder._inl_phase, n=encoder._n, half=encoder._half)
         self.loop = fastloop.Loop(
@@ -368,6 +357,35 @@ class _CompiledStepper:
         self._n_rec = ctypes.c_int64()
         self._k_failed = ctypes.c_int64()
         self._fastloop = fastloop
+
+    def _start_controller(self, fastloop, controller: SequenceController) -> None:
+        """sc_init on the controller's parameters and table, then the Python controller's state copied in."""
+        ctypes, p = self._ctypes, controller.p
+        if len(p.speeds_rad_s) > fastloop.MAX_GAIN_POINTS or 2 * self.nominal >= 2**32:
+            raise ValueError(f"the compiled loop holds at most {fastloop.MAX_GAIN_POINTS} gain points "
+                             "and 2^32 cycles (4.97 days at 10 kHz); use fast=False")
+        cp = fastloop.ControllerParams(
+            control_period_s=p.control_period_s, step_period_s=p.step_period_s, error_threshold_rad=p.error_threshold_rad,
+            velocity_period_s=p.velocity_period_s, velocity_threshold_rad_s=p.velocity_threshold_rad_s,
+            mu1=p.mu1, mu2=p.mu2, command_limit=p.command_limit, gain_points=len(p.speeds_rad_s))
+        cp.speeds_rad_s[:len(p.speeds_rad_s)] = p.speeds_rad_s
+        cp.kp_per_rad[:len(p.kp_per_rad)] = p.kp_per_rad
+        cp.ki_per_rad_s[:len(p.ki_per_rad_s)] = p.ki_per_rad_s
+        why = self.lib.sc_check_params(ctypes.byref(cp))
+        if why is not None:
+            raise ValueError(f"controller parameters: {why.decode()}")
+        tps = np.array(controller.tps, dtype=np.float64)
+        self._keep.append(tps)
+        c = self.c
+        if not self.lib.sc_init(ctypes.byref(c), ctypes.byref(cp), tps.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                                controller.n, controller.loop):
+            raise ValueError("sc_init refused the controller's table")
+        c.tps_base = controller.tps_base
+        for name in _CONTROLLER_STATE:
+            setattr(c, name, getattr(controller, name))
+        c.has_prv_cp = controller.prv_cp is not None
+        c.prv_cp = controller.prv_cp if controller.prv_cp is not None else 0.0
+        c.done = controller.done
 
     def current_step(self) -> int:
         return self.c.cs
@@ -386,7 +404,7 @@ class _CompiledStepper:
         assert len(sens) >= k_end - k0 and len(rec) >= (k_end - k0) // self.loop.trace_every + 1
         # The noise the Python loop would read in these cycles, drawn through the encoder's own blocks.
         noise = np.array(enc.peek_noise(k_end - k0)) if enc._noise else None
-        k = self.lib.twin_loop_chunk(ctypes.byref(self.loop), ctypes.byref(self.c), ctypes.byref(self.e),
+        k = self.lib.twin_loop_chunk(ctypes.byref(self.loop), ctypes.byref(self.c), ctypes.byref(self.pb), ctypes.byref(self.e),
                                      None if noise is None else noise.ctypes.data,
                                      k0, k_end, sens.ctypes.data, rec.ctypes.data, ctypes.byref(self._n_rec),
                                      ctypes.byref(self._k_failed))
@@ -399,7 +417,7 @@ class _CompiledStepper:
         if noise is not None:
             enc.use_noise(k - k0)
         if isinstance(self.controller, CommandPlayback):
-            self.controller.k, self.controller.done = k, bool(self.c.done)
+            self.controller.k, self.controller.done = k, bool(self.pb.done)
         else:
             self.controller.done = bool(self.c.done)  # the callers' loops test it
         return k, self._n_rec.value
