@@ -1,10 +1,16 @@
-"""The rig behind the virtual device: the twin's closed loop (plant, encoder, controller, IMU) advanced chunk by chunk on the device's clock, with its telemetry rows."""
+"""The rig behind the virtual device: the twin's closed loop (plant, encoder, controller, IMU) advanced chunk by chunk on the device's clock, with its telemetry rows.
+
+The closed loop is twin.rig.loop's stepper, the one every twin run steps
+(compiled where it builds, as twin.run): a profile run on the device is the
+twin's run from the rig's state, cycle for cycle.
+"""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
-from twin.rig import loop, plant
+from twin.rig import plant
+from twin.rig.loop import sensor_slices, stepper
 from twin.sensor import imu, imu_config
 from twin.rig.controller import CONTROL_RATE_HZ, SequenceController
 from twin.rig.encoder import Encoder
@@ -16,9 +22,11 @@ REST_RATE_RAD_S = 1e-9  # slower than this the rotor is at rest (the bridge at 0
 class TwinLoop:
     """The twin's closed loop, advanced chunk by chunk: plant, encoder, controller and IMU.
 
-    One control cycle is one mj_step, as in twin.rig.loop.run_loop (same order
-    of operations: encoder read, controller step, volts held over the step,
-    sensordata after the step is the reading at the cycle's time).
+    While a profile runs, the cycles are loop.stepper's (encoder read,
+    controller step, volts held over the step, sensordata after the step is
+    the reading at the cycle's time); the cycle that ends the profile still
+    drives, and the bridge is at 0 V from the next, as the firmware does.
+    Between runs the rotor moves on its own (0 V, the motor brakes on its back-EMF).
 
     Parameters
     ----------
@@ -45,15 +53,16 @@ class TwinLoop:
         self.model = plant.build_model(axis, motor, mount)
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
-        slices = loop.sensor_slices(self.model)
+        slices = sensor_slices(self.model)
         self._gyro, self._accel = slices["gyro"], slices["accel"]
         encoder_seed, self._imu_seeds = np.random.SeedSequence(seed).spawn(2)
         self.encoder = Encoder(encoder_params, np.random.default_rng(encoder_seed))
         self._n_counts = encoder_params.counts_per_rev
         self._step_rad = encoder_params.step_rad
-        self.gain_v_per_unit = motor.driver_gain_v_per_unit
+        self.motor = motor
         self.cycle = 0
         self.controller: SequenceController | None = None
+        self._stepper = None
         self.last_step = NO_STEP  # step_index once a run has ended: the step it ended on
         self._imu_params = imu_params
         self._new_imu(imu_params)
@@ -75,13 +84,19 @@ class TwinLoop:
     def start(self, controller_params, table_rad, loop: bool) -> None:
         """A new run of the sequence controller over the table, from the next cycle."""
         self.controller = SequenceController(controller_params, np.asarray(table_rad, dtype=float), loop=loop)
+        # trace_every is set per chunk (the telemetry's decimation); the device's clock numbers the cycles.
+        self._stepper = stepper(self.model, self.data, self.controller, self.encoder, self.motor, 1, fast="auto")
 
     def stop(self) -> None:
         """Controller off: the bridge's output goes to 0 V (the motor brakes on its back-EMF)."""
         if self.controller is not None:
-            self.last_step = self.controller.cs
-        self.controller = None
+            self._end_run()
         self.data.ctrl[0] = 0.0
+
+    def _end_run(self) -> None:
+        self._stepper.finish(self.cycle)  # the controller's state back in the Python object
+        self.last_step = self.controller.cs
+        self.controller = self._stepper = None
 
     def at_rest(self) -> bool:
         """No controller, no drive, and the rotor stopped: the physics has nothing to do."""
@@ -108,46 +123,60 @@ class TwinLoop:
         finished : bool
             The controller reached the end of its profile in this chunk.
         """
-        model, data = self.model, self.data
-        qpos, ctrl, sd = data.qpos, data.ctrl, data.sensordata
-        counts, mj_step = self.encoder.counts, mujoco.mj_step
-        n_counts, half, step_rad, gain = self._n_counts, self._n_counts // 2, self._step_rad, self.gain_v_per_unit
-        ctl = self.controller
-        cstep = ctl.step if ctl is not None else None
-        sens = np.empty((n, model.nsensordata))
+        sens = np.empty((n, self.model.nsensordata))
         rows = []
-        finished = False
         first = self.cycle
-        phase = (first - origin_cycle) % sample_every
-        next_sample = 0 if phase == 0 else sample_every - phase
-        sat_seen = ctl.saturated_cycles if ctl is not None else 0
-        for i in range(n):
-            c = counts(qpos[0])
-            if cstep is not None:
-                mc = cstep((c - n_counts if c >= half else c) * step_rad)
-                ctrl[0] = mc * gain
-            else:
-                mc = 0.0
-            if i == next_sample:
-                if ctl is not None:
-                    sat = ctl.saturated_cycles
-                    rows.append([first + i, c, mc, ctl.cs, cstep is not None, sat > sat_seen, ctl.slip_cycles > 0])
-                    sat_seen = sat
-                else:
-                    rows.append([first + i, c, mc, self.last_step, False, False, False])
-                next_sample += sample_every
-            if cstep is not None and ctl.done:
-                # The last step's time has passed: motor off from the next cycle (deviation 7).
-                cstep, finished = None, True
-                ctrl[0] = 0.0
-            mj_step(model, data)
-            sens[i] = sd
+        i, finished = 0, False
+        step, saturated, slip = self.last_step, False, False  # what a row says once no profile runs
+        if self.controller is not None:
+            i, finished, (step, saturated, slip) = self._run_profile(n, sample_every, origin_cycle, sens, rows)
+        self._unpowered(i, n, sample_every, origin_cycle, sens, rows, step, saturated, slip)
         self.cycle = first + n
         if finished:
-            self.last_step = ctl.cs
-            self.controller = None
+            self._end_run()
         self._attach_imu(rows, first, n, sens)
         return rows, finished
+
+    def _run_profile(self, n: int, sample_every: int, origin_cycle: int, sens: np.ndarray, rows: list):
+        """The stepper from one telemetry sample to the next, until n cycles or the profile's end.
+
+        Each advance ends on a sample's cycle, so the controller's saturation
+        count and slip are read there. Returns (cycles run, whether the
+        profile ended, the (step, saturated, slip) of a row after its end).
+        """
+        st, first = self._stepper, self.cycle
+        st.trace_every = sample_every
+        rec = np.empty((2, 7))
+        _, sat_seen, _ = st.status()
+        i = 0
+        while i < n and not self.controller.done:
+            k0 = first + i - origin_cycle  # the stepper's cycle number: a trace row on each sample's cycle
+            k_end = min(k0 + (n - i), k0 + (-k0) % sample_every + 1)
+            k, n_rec = st.advance(k0, k_end, sens[i:], rec)
+            if n_rec:
+                cs, sat, slip = st.status()
+                _, _, _, cp, _, _, mc = rec[0]
+                rows.append([origin_cycle + k - 1, round(cp / self._step_rad) % self._n_counts, mc, cs, True,
+                             sat > sat_seen, slip > 0])
+                sat_seen = sat
+            i += k - k0
+        cs, sat, slip = st.status()
+        return i, self.controller.done, (cs, sat > sat_seen, slip > 0)
+
+    def _unpowered(self, i: int, n: int, sample_every: int, origin_cycle: int, sens: np.ndarray, rows: list,
+                   step: int, saturated: bool, slip: bool) -> None:
+        """Cycles i .. n - 1 of the chunk at 0 V, no controller: the rotor coasts and brakes on its back-EMF."""
+        model, data = self.model, self.data
+        qpos, sd, counts, mj_step = data.qpos, data.sensordata, self.encoder.counts, mujoco.mj_step
+        data.ctrl[0] = 0.0
+        first = self.cycle
+        for i in range(i, n):
+            c = counts(qpos[0])
+            if (first + i - origin_cycle) % sample_every == 0:
+                rows.append([first + i, c, 0.0, step, False, saturated, slip])
+                saturated = False  # a saturation before the end is told once
+            mj_step(model, data)
+            sens[i] = sd
 
     def _attach_imu(self, rows: list, first: int, n: int, sens: np.ndarray) -> None:
         """Append to each row the latest MAX21100 sample at or before its cycle."""

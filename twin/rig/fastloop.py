@@ -250,6 +250,8 @@ def load():
         _check_layout(lib)
         lib.sc_check_params.restype = ctypes.c_char_p
         lib.sc_check_params.argtypes = [ctypes.POINTER(ControllerParams)]
+        lib.sc_slip_cycles.restype = ctypes.c_int32
+        lib.sc_slip_cycles.argtypes = [ctypes.POINTER(Controller)]
         lib.sc_init.restype = ctypes.c_bool
         lib.sc_init.argtypes = [ctypes.POINTER(Controller), ctypes.POINTER(ControllerParams), ctypes.POINTER(ctypes.c_double),
                                 ctypes.c_uint32, ctypes.c_bool]

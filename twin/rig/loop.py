@@ -245,6 +245,24 @@ PROGRESS_CYCLES = 20000  # the loop returns to Python this often (progress, enco
 
 def _stepper(model, controller, encoder, motor, trace_every, initial_angle_rad, fast):
     """The Python or compiled stepper for these arguments, on fresh MjData at the initial angle."""
+    data = mujoco.MjData(model)
+    data.qpos[0] = initial_angle_rad
+    mujoco.mj_forward(model, data)
+    return stepper(model, data, controller, encoder, motor, trace_every, fast)
+
+
+def stepper(model: mujoco.MjModel, data: mujoco.MjData, controller, encoder: Encoder, motor: plant.MotorParams,
+            trace_every: int, fast: bool | str = False):
+    """The closed loop's stepper on this MjData, from the state it is in: the one loop of every twin run.
+
+    run_loop and iter_loop (and through them every run of twin.run) make one
+    on fresh MjData; the virtual device (twin/hardware/virtual_rig.py) makes one
+    per profile run on its rig's MjData, which goes on between runs.
+    `advance(k0, k_end, sens, rec)` runs cycles k0 .. k_end - 1 (k numbers the
+    trace rows: one where k % trace_every == 0), `status()` is (cs,
+    saturated_cycles, slip_cycles) of a SequenceController now, `finish(k)`
+    leaves the Python objects as the Python loop would. fast as in run_loop.
+    """
     if fast == "auto" and os.environ.get("TWIN_PYTHON_LOOP", "") not in ("", "0"):
         fast = False
     # The compiled loop transcribes these very classes; a subclass may change what step or read does.
@@ -261,9 +279,6 @@ def _stepper(model, controller, encoder, motor, trace_every, initial_angle_rad, 
                 print(f"note: {exc}; running the Python loop", file=sys.stderr)
     elif fast and not compilable:
         raise TypeError("fast=True runs only twin's own Encoder with a SequenceController or CommandPlayback; use fast=False")
-    data = mujoco.MjData(model)
-    data.qpos[0] = initial_angle_rad
-    mujoco.mj_forward(model, data)
     cls = _CompiledStepper if fast else _PythonStepper
     return cls(model, data, controller, encoder, motor.driver_gain_v_per_unit, trace_every)
 
@@ -305,6 +320,10 @@ class _PythonStepper:
 
     def current_step(self) -> int:
         return self.controller.cs
+
+    def status(self) -> tuple[int, int, int]:
+        c = self.controller
+        return c.cs, c.saturated_cycles, c.slip_cycles
 
     def slide(self, first: int, values: np.ndarray) -> None:
         self.controller.slide(first, values)
@@ -387,8 +406,20 @@ class _CompiledStepper:
         c.prv_cp = controller.prv_cp if controller.prv_cp is not None else 0.0
         c.done = controller.done
 
+    @property
+    def trace_every(self) -> int:
+        return self.loop.trace_every
+
+    @trace_every.setter
+    def trace_every(self, n: int) -> None:
+        self.loop.trace_every = n
+
     def current_step(self) -> int:
         return self.c.cs
+
+    def status(self) -> tuple[int, int, int]:
+        c = self.c
+        return c.cs, c.saturated_cycles, self.lib.sc_slip_cycles(self._ctypes.byref(c))
 
     def slide(self, first: int, values: np.ndarray) -> None:
         """Point the C controller at a new window of the table (kept alive here until the next)."""
