@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import shlex
 import sys
 import tempfile
@@ -44,7 +43,7 @@ from pathlib import Path
 
 from twin.rig import plant
 from twin.sensor import groundtruth, imu_calibration, imu_config
-from twin.runfolder import rundata
+from twin.runfolder import csvio, rundata
 from twin.validation import calibrate
 from twin.params import default_path
 from twin.cli import atomic_dir, check_out, run_main
@@ -203,7 +202,7 @@ def main(argv=None) -> int:
                         print(f"re-running the twin on {d}'s profile, base and fitted ...", file=sys.stderr)
                         summary["improvement"][str(d)] = check_improvement(
                             d, (base_motor_path, base_imu_path), (tmp / "motor.toml", tmp / "imu.toml"), Path(work))
-        (tmp / "calibration.json").write_text(json.dumps(summary, indent=2) + "\n")
+        csvio.write_json(tmp / "calibration.json", summary)
         (tmp / "calibration.md").write_text(report(summary))
     print(report(summary))
     print(f"wrote {out}/motor.toml, imu.toml, calibration.json, calibration.md")

@@ -30,13 +30,12 @@ assets/params/compare.toml.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from twin.runfolder import rundata, runs
+from twin.runfolder import csvio, rundata, runs
 from twin.validation import alignment, comparison
 from twin import view as viewer
 from twin.cli import Parser, atomic_dir, check_out
@@ -244,24 +243,11 @@ def _physics_lines(result: dict) -> list[str]:
     return lines + [""]
 
 
-def _json_ready(x):
-    """numpy values as Python ones and NaN as null, so that metrics.json is strict JSON."""
-    if isinstance(x, dict):
-        return {str(k): _json_ready(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_json_ready(v) for v in (x.tolist() if isinstance(x, np.ndarray) else x)]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def write_outputs(out: Path, a, b, al, result: dict) -> None:
     """report.md, metrics.json and the PNGs, written atomically as one folder."""
     with atomic_dir(out, COMPARE_MARKER) as tmp:
         figures = _figures(tmp, a, b, al, result)
-        (tmp / "metrics.json").write_text(json.dumps(_json_ready(result), indent=2, allow_nan=False) + "\n")
+        csvio.write_json(tmp / "metrics.json", result)
         (tmp / "report.md").write_text(report_md(result, figures))
 
 

@@ -14,13 +14,13 @@ summary and a PNG like the paper's Fig. 7. The numerics are twin/validation/iden
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from twin.validation import identify
 from twin.cli import atomic_file, run_main, seed as seed_arg
 from twin.errors import InputError
+from twin.runfolder import csvio
 
 
 class _Parser(argparse.ArgumentParser):
@@ -104,9 +104,7 @@ def main(argv: list[str] | None = None) -> int:
           f"phase within {comparison.max_abs_phase_error_deg:.3f} deg, DC gain {comparison.dc_gain_error_pct:+.3f} %; "
           f"rms residual {result.rms_residual_rad_s:.3g} rad/s")
 
-    with atomic_file(json_path) as f:
-        json.dump(identify.summary(result, comparison, source), f, indent=2)
-        f.write("\n")
+    csvio.write_json(json_path, identify.summary(result, comparison, source))
     print(f"wrote {json_path}")
     if not args.no_plot:
         with atomic_file(png_path, "wb") as f:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import os
 import re
 import tempfile
@@ -164,8 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         "fig9_bandwidth_hz": {str(v): bw for v, bw in bandwidths.items()},
         "wall_s": time.perf_counter() - t0,
     }
-    with atomic_file(out / "table_iii.json") as f:
-        json.dump(csvio.to_jsonable(result), f, indent=2)
+    csvio.write_json(out / "table_iii.json", result)
     readme = ["# The paper reproduced by the twin", "", f"Made by `python -m twin.paper --out {args.out}` in {result['wall_s']:.0f} s.", "",
               f"## Table III (rad): ensemble average of {args.runs} twin runs per profile, encoder noise {args.encoder_noise_rad:g} rad rms", "",
               table_md, "", "## Figures", ""] + [f"- [{n}]({n})" for n in written]  # fmt: skip

@@ -12,7 +12,6 @@ twin/validation/table3.py.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from twin.validation import table3
 from twin.cli import Parser, atomic_file, run_main
 from twin.errors import InputError
 from twin.validation.table3 import PAPER_TABLE_III, PROFILES
+from twin.runfolder import csvio
 
 OWN_FILES = ("README.md", "table3_fit.json")
 
@@ -69,11 +69,11 @@ def main(argv: list[str] | None = None) -> int:
               "\n".join(lines), "", "## The scan", "", "\n".join(scan)]
     with atomic_file(out / "README.md") as f:
         f.write("\n".join(readme) + "\n")
-    with atomic_file(out / "table3_fit.json") as f:
-        json.dump({"friction_n_m": result["friction_n_m"], "repeats": a.repeats,
-                   "scan": [{"friction_n_m": r["friction_n_m"], "misfit": r["misfit"]} for r in result["scan"]],
-                   "rows": {f"{w}_{ax}": {"role": "fitted" if (w, ax) in table3.FIT_ROWS else "predicted", "twin": rows[(w, ax)],
-                                          "paper": PAPER_TABLE_III[(w, ax)]} for w, ax in PROFILES}}, f, indent=2)
+    csvio.write_json(out / "table3_fit.json", {
+        "friction_n_m": result["friction_n_m"], "repeats": a.repeats,
+        "scan": [{"friction_n_m": r["friction_n_m"], "misfit": r["misfit"]} for r in result["scan"]],
+        "rows": {f"{w}_{ax}": {"role": "fitted" if (w, ax) in table3.FIT_ROWS else "predicted", "twin": rows[(w, ax)],
+                               "paper": PAPER_TABLE_III[(w, ax)]} for w, ax in PROFILES}})
     print("\n".join(lines))
     print(f"fitted friction {result['friction_n_m'] * 1e3:.2f} mN m; wrote {out / 'README.md'} and {out / 'table3_fit.json'} in {wall:.0f} s")
     return 0

@@ -69,6 +69,7 @@ import numpy as np
 from twin.cli import Parser, atomic_file, release_claims
 from twin.errors import InputError
 from twin.params import default_path, read_toml
+from twin.runfolder import csvio
 
 # What a configuration may name, and the kind of each (see assets/params/dataset.toml).
 CHOICES = {"wave": ("regular", "irregular"), "axis": ("pitch", "roll"), "spectrum": ("jonswap", "pierson-moskowitz")}
@@ -530,8 +531,7 @@ def _build(args, cfg: dict[str, Any], root: Path) -> int:
     if args.executor == "ray":
         connect_ray(args.address)
     (root / "runs").mkdir(parents=True, exist_ok=True)
-    with atomic_file(root / "dataset.json") as f:
-        json.dump({"config": cfg, "csv": args.csv}, f, indent=2)
+    csvio.write_json(root / "dataset.json", {"config": cfg, "csv": args.csv})
     built = built_runs(root)
     if built and max(built) >= args.runs:
         # imu/ reads as one table: runs left out of the manifest would still be in it.
@@ -582,8 +582,7 @@ def _build(args, cfg: dict[str, Any], root: Path) -> int:
                   **({"mcap": str(mcap_path(Path("."), r["index"]))} if mcap_path(root, r["index"]).exists() else {}),
                   **run_outcome(root, r["index"])} for r in runs],
     }
-    with atomic_file(root / "manifest.json") as f:
-        json.dump(manifest, f, indent=2)
+    csvio.write_json(root / "manifest.json", manifest)
     wall = time.perf_counter() - t0
     total = sum(r["duration_s"] for r in todo)
     lost = sum(not r["follows"] for r in manifest["runs"])

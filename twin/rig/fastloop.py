@@ -142,12 +142,17 @@ def _compiler() -> str:
     )
 
 
-def build(source: Path = SOURCE, include_dirs: tuple[Path, ...] = (), depends: tuple[Path, ...] = ()) -> Path:
+def build(source: Path = SOURCE, include_dirs: tuple[Path, ...] | None = None, depends: tuple[Path, ...] | None = None) -> Path:
     """The compiled library of a C source of twin's (the loop by default), compiling it first if the cache lacks it.
 
     include_dirs are passed as -I; depends are the files the source includes from
-    them, whose bytes go into the library's tag (an edited one is rebuilt).
+    them, whose bytes go into the library's tag (an edited one is rebuilt). The
+    loop's default: firmware/core and its controller.
     """
+    if include_dirs is None:
+        include_dirs = (FIRMWARE_CORE,) if source == SOURCE else ()
+    if depends is None:
+        depends = CONTROLLER_SOURCES if source == SOURCE else ()
     try:
         return _build(source, include_dirs, depends)
     except OSError as exc:  # no source installed, an unwritable cache folder, ...
@@ -244,7 +249,7 @@ def load():
         if not all(p.is_file() for p in CONTROLLER_SOURCES):
             raise FastLoopUnavailable(f"the compiled loop needs the repository's firmware/core (its controller, "
                                       f"not found in {FIRMWARE_CORE})")
-        lib = ctypes.CDLL(str(build(SOURCE, include_dirs=(FIRMWARE_CORE,), depends=CONTROLLER_SOURCES)))
+        lib = ctypes.CDLL(str(build()))
         lib.twin_controller_layout.restype = ctypes.c_size_t
         lib.twin_controller_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t), ctypes.c_size_t]
         _check_layout(lib)

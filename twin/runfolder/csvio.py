@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -65,6 +66,39 @@ def write_columns(path: str | Path, columns: dict[str, np.ndarray]) -> None:
         f.write(data)
 
 
+class CsvAppender:
+    """A CSV file written as its header line and then chunks of rows: the run folder's one chunked writer.
+
+    Each chunk is formatted as format_columns formats a whole file, so the
+    file's bytes do not depend on how its rows were cut into chunks: a
+    streamed run appends a second at a time, a one-piece run and a hardware
+    run write one chunk (write_headed). `f` is an open binary file; the
+    caller owns where it lives (a folder being filled, or an atomic_file).
+    """
+
+    def __init__(self, f, header: str):
+        self._f = f
+        f.write((header + "\n").encode())
+
+    @classmethod
+    def create(cls, path: str | Path, header: str) -> "CsvAppender":
+        """A new file at path (inside a folder that is renamed into place once complete)."""
+        return cls(open(path, "wb"), header)
+
+    def add(self, columns: list[np.ndarray]) -> None:
+        if len(columns[0]):
+            self._f.write(format_columns({f"c{i}": c for i, c in enumerate(columns)}).split(b"\n", 1)[1])
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def write_headed(path: str | Path, header: str, columns: list[np.ndarray]) -> None:
+    """A whole CSV file under a header line of its own (units in the names), written atomically in one chunk."""
+    with atomic_file(path, "wb") as f:
+        CsvAppender(f, header).add(columns)
+
+
 def write_side_by_side(jobs: list[Callable[[], None]]) -> None:
     """Run independent file writers at once, all but the first on threads of their own.
 
@@ -93,7 +127,13 @@ def write_side_by_side(jobs: list[Callable[[], None]]) -> None:
 
 
 def write_json(path: str | Path, data: dict[str, Any]) -> None:
-    text = json.dumps(to_jsonable(data), indent=2, sort_keys=False) + "\n"
+    """Every JSON file the project writes (meta.json, manifests, reports): strict JSON, written atomically.
+
+    numpy values become Python ones, paths strings, and NaN or an infinity
+    null (JSON has no NaN: a strict reader, jq or a browser, refuses the bare
+    token json.dumps would write); two-space indent, a final newline.
+    """
+    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
     with atomic_file(path) as f:
         f.write(text)
 
@@ -106,9 +146,11 @@ def to_jsonable(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return to_jsonable(x.tolist())
     if isinstance(x, np.generic):
-        return x.item()
+        x = x.item()
     if isinstance(x, Path):
         return str(x)
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
     return x
 
 

@@ -29,14 +29,6 @@ IMU_DIR = Path("mav0/imu0")
 GROUNDTRUTH_DIR = Path("mav0/state_groundtruth_estimate0")
 
 
-def _write(path: Path, header: str, columns: list[np.ndarray]) -> None:
-    cols = {f"c{i}": c for i, c in enumerate(columns)}
-    body = csvio.format_columns(cols).split(b"\n", 1)[1]
-    with atomic_file(path, "wb") as f:
-        f.write((header + "\n").encode())
-        f.write(body)
-
-
 def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu_config.ImuParams, t_bs: np.ndarray, pose: dict[str, np.ndarray],
               csv: bool = True) -> None:
     """Write the four IMU files under run_dir (a folder being filled, see twin.runfolder.runs); csv=False: sensor.yaml alone."""
@@ -49,14 +41,14 @@ def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu_config.ImuPara
     ts = samples.timestamps_ns()
 
     def sensor() -> None:
-        _write(run_dir / IMU_DIR / "data.csv", EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
-        _write(run_dir / IMU_DIR / "raw.csv", RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
+        csvio.write_headed(run_dir / IMU_DIR / "data.csv", EUROC_IMU_HEADER, [ts, *samples.gyro_rad_s.T, *samples.accel_m_s2.T])
+        csvio.write_headed(run_dir / IMU_DIR / "raw.csv", RAW_HEADER, [ts, *samples.raw.T.astype(np.int64)])
         with atomic_file(run_dir / IMU_DIR / "sensor.yaml") as f:
             f.write(sensor_yaml(params, t_bs))
 
     def ground_truth() -> None:  # the largest file: on a thread of its own
         gt = [ts, *pose["p_RS_R"].T, *pose["q_RS"].T, *pose["v_RS_R"].T, *samples.gyro_bias_rad_s.T, *samples.accel_bias_m_s2.T]
-        _write(run_dir / GROUNDTRUTH_DIR / "data.csv", GROUNDTRUTH_HEADER, gt)
+        csvio.write_headed(run_dir / GROUNDTRUTH_DIR / "data.csv", GROUNDTRUTH_HEADER, gt)
 
     csvio.write_side_by_side([sensor, ground_truth])
 

@@ -74,13 +74,6 @@ def nominal_T_BS(axis: str, mount_path: str | Path | None = None) -> np.ndarray:
     return groundtruth.hinge_frame(plant.build_model(axis, mount=plant.load_mount(mount_path)))["T_BS"]
 
 
-def _write_headed(path: Path, header: str, columns: list[np.ndarray]) -> None:
-    body = csvio.format_columns({f"c{i}": c for i, c in enumerate(columns)}).split(b"\n", 1)[1]
-    with atomic_file(path, "wb") as f:
-        f.write((header + "\n").encode())
-        f.write(body)
-
-
 def write_hardware_run(out_dir: str | Path, meta: dict[str, Any], trace: dict[str, np.ndarray],
                        profile_columns: dict[str, np.ndarray] | None = None,
                        telemetry: dict[str, np.ndarray] | None = None, imu_log: ImuLog | None = None,
@@ -118,9 +111,9 @@ def write_hardware_run(out_dir: str | Path, meta: dict[str, Any], trace: dict[st
         if imu_log is not None:
             (tmp / IMU_DIR).mkdir(parents=True)
             ts = np.asarray(imu_log.timestamps_ns, dtype=np.int64)
-            _write_headed(tmp / IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER, [ts, *np.asarray(imu_log.si, float).T])
+            csvio.write_headed(tmp / IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER, [ts, *np.asarray(imu_log.si, float).T])
             if imu_log.raw is not None:
-                _write_headed(tmp / IMU_DIR / "raw.csv", euroc.RAW_HEADER, [ts, *np.asarray(imu_log.raw).T.astype(np.int64)])
+                csvio.write_headed(tmp / IMU_DIR / "raw.csv", euroc.RAW_HEADER, [ts, *np.asarray(imu_log.raw).T.astype(np.int64)])
             with atomic_file(tmp / IMU_DIR / "sensor.yaml") as f:
                 f.write(euroc.sensor_yaml(imu_log.params, imu_log.T_BS,
                                         comment="MAX21100 on the rig (hardware run; noise figures are the model's, not measured)"))

@@ -56,21 +56,6 @@ class Summary:
     wall_s: float
 
 
-class _Appender:
-    """A CSV file written as a header line and then chunks of rows, each formatted as csvio formats a whole file."""
-
-    def __init__(self, path: Path, header: str):
-        self._f = open(path, "wb")  # inside runs.atomic_dir's temporary folder: complete before it is renamed
-        self._f.write((header + "\n").encode())
-
-    def add(self, columns: list[np.ndarray]) -> None:
-        if len(columns[0]):
-            self._f.write(csvio.format_columns({f"c{i}": c for i, c in enumerate(columns)}).split(b"\n", 1)[1])
-
-    def close(self) -> None:
-        self._f.close()
-
-
 def write_profile(path: Path, source) -> None:
     """profile.csv from a TableSource, a piece at a time: the bytes csvio.write_columns writes for the whole table."""
     f = None
@@ -78,7 +63,7 @@ def write_profile(path: Path, source) -> None:
         for first in range(0, source.n_rows, PROFILE_PIECE_ROWS):
             cols = source.rows(first, PROFILE_PIECE_ROWS).columns()
             if f is None:
-                f = _Appender(path, ",".join(cols))
+                f = csvio.CsvAppender.create(path, ",".join(cols))
             f.add(list(cols.values()))
     finally:
         if f is not None:
@@ -97,14 +82,15 @@ class FileSink:
     def __init__(self, folder: Path, imu_params, frame):
         from twin.runfolder.runs import TRACE_COLUMNS
 
-        self._files = [_Appender(folder / "trace.csv", ",".join(TRACE_COLUMNS))]
+        # Inside runs.atomic_dir's temporary folder: complete before it is renamed into place.
+        self._files = [csvio.CsvAppender.create(folder / "trace.csv", ",".join(TRACE_COLUMNS))]
         if imu_params is not None:
             (folder / euroc.IMU_DIR).mkdir(parents=True, exist_ok=True)
             (folder / euroc.GROUNDTRUTH_DIR).mkdir(parents=True, exist_ok=True)
             (folder / euroc.IMU_DIR / "sensor.yaml").write_text(euroc.sensor_yaml(imu_params, frame["T_BS"]))
-            self._files += [_Appender(folder / euroc.IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER),
-                            _Appender(folder / euroc.IMU_DIR / "raw.csv", euroc.RAW_HEADER),
-                            _Appender(folder / euroc.GROUNDTRUTH_DIR / "data.csv", euroc.GROUNDTRUTH_HEADER)]
+            self._files += [csvio.CsvAppender.create(folder / euroc.IMU_DIR / "data.csv", euroc.EUROC_IMU_HEADER),
+                            csvio.CsvAppender.create(folder / euroc.IMU_DIR / "raw.csv", euroc.RAW_HEADER),
+                            csvio.CsvAppender.create(folder / euroc.GROUNDTRUTH_DIR / "data.csv", euroc.GROUNDTRUTH_HEADER)]
         self._abs_sums, self._sq_sums, self._max_abs, self._n = [], [], 0.0, 0
 
     def trace(self, columns: list[np.ndarray]) -> None:

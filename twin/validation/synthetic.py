@@ -105,6 +105,6 @@ def hardware_like(twin_run: str | Path, out_dir: str | Path, offset_s: float = 0
             sensor = src / IMU_DATA.parent / "sensor.yaml"
             if sensor.is_file():
                 shutil.copy2(sensor, tmp / IMU_DATA.parent / "sensor.yaml")
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+        csvio.write_json(tmp / "meta.json", meta)
     assert not (out / GROUNDTRUTH_DATA).exists() and not (out / IMU_RAW).exists()
     return out
