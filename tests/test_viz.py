@@ -333,12 +333,6 @@ def test_without_viewer_options_rerun_is_not_imported(tmp_path):
     assert not (tmp_path / "r" / "run.rrd").exists()
 
 
-def test_trace_columns_are_the_run_folder_contract():
-    from twin.runfolder.runs import TRACE_COLUMNS
-
-    assert rundata.TRACE_COLUMNS == TRACE_COLUMNS
-
-
 def test_true_imu_from_groundtruth_matches_mujoco_physics():
     """A rotor turning at constant rate w about y, IMU at r = 3 cm above the axis: gyro (0, w, 0) and
     centripetal -w^2 r along the lever (docs/hardware.md: -3.0 m/s^2 at 10 rad/s) on top of gravity."""

@@ -30,7 +30,7 @@ import numpy as np
 from twin.sensor import allan, imu, imu_config
 
 
-from twin.runfolder import euroc
+from twin.runfolder import euroc, layout
 from twin.cli import Parser, atomic_file, run_main
 from twin.errors import InputError
 from twin.params import default_path
@@ -53,9 +53,9 @@ def imu_csv_path(source: str | Path) -> Path:
     """The data.csv of a run folder, or the file itself."""
     source = Path(source)
     if source.is_dir():
-        path = source / "mav0" / "imu0" / "data.csv"
+        path = source / layout.IMU_DATA
         if not path.is_file():
-            raise InputError(f"{source}: no mav0/imu0/data.csv in this run folder")
+            raise InputError(f"{source}: no {layout.IMU_DATA} in this run folder")
         return path
     if not source.is_file():
         raise InputError(f"{source}: no such run folder or file")

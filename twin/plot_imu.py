@@ -23,14 +23,15 @@ import numpy as np
 from twin.sensor import imu, imu_config
 from twin.cli import Parser, run_main
 from twin.errors import InputError
+from twin.runfolder.layout import IMU_DATA
 from twin.runfolder.runs import read_meta
 
 
 def load_imu_run(folder: str) -> dict:
     meta = read_meta(folder)
-    path = Path(folder) / "mav0/imu0/data.csv"
+    path = Path(folder) / IMU_DATA
     if not path.exists():
-        raise InputError(f"{folder}: no mav0/imu0/data.csv")
+        raise InputError(f"{folder}: no {IMU_DATA}")
     data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
     if data.shape[1] != 7:
         raise InputError(f"{path}: expected 7 columns (EuRoC imu), got {data.shape[1]}")

@@ -69,7 +69,7 @@ import numpy as np
 from twin.cli import Parser, atomic_file, release_claims
 from twin.errors import InputError
 from twin.params import default_path, read_toml
-from twin.runfolder import csvio
+from twin.runfolder import csvio, layout
 
 # What a configuration may name, and the kind of each (see assets/params/dataset.toml).
 CHOICES = {"wave": ("regular", "irregular"), "axis": ("pitch", "roll"), "spectrum": ("jonswap", "pierson-moskowitz")}
@@ -206,9 +206,7 @@ IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 RAW_COLUMNS = ("raw_gyro_x", "raw_gyro_y", "raw_gyro_z", "raw_accel_x", "raw_accel_y", "raw_accel_z")
 GROUNDTRUTH_COLUMNS = ("p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z",
                        "b_w_x", "b_w_y", "b_w_z", "b_a_x", "b_a_y", "b_a_z")  # fmt: skip
-IMU_CSV = "mav0/imu0/data.csv"
-RAW_CSV = "mav0/imu0/raw.csv"
-GROUNDTRUTH_CSV = "mav0/state_groundtruth_estimate0/data.csv"
+IMU_CSV, RAW_CSV, GROUNDTRUTH_CSV = layout.IMU_DATA, layout.IMU_RAW, layout.GROUNDTRUTH_DATA
 
 
 def piece_path(root: Path, index: int, split: str, table: str = IMU_DIR) -> Path:

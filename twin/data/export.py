@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from twin.runfolder import rundata
+from twin.runfolder import layout, rundata
 from twin.cli import Parser, atomic_file
 from twin.errors import InputError
 
 FORMATS = ("mcap", "mat")
-SENSOR_YAML = Path("mav0/imu0/sensor.yaml")
+SENSOR_YAML = layout.IMU_SENSOR_YAML
 
 
 @dataclasses.dataclass(frozen=True)

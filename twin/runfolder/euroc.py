@@ -17,6 +17,7 @@ from twin.sensor import imu, imu_config
 
 from twin.sensor.imu_config import STANDARD_GRAVITY_M_S2, ImuParams, accel_scale_m_s2, gyro_scale_rad_s
 from twin.runfolder import csvio
+from twin.runfolder.layout import GROUNDTRUTH_DIR, IMU_DIR
 from twin.cli import atomic_file
 
 GROUNDTRUTH_HEADER = (
@@ -25,8 +26,6 @@ GROUNDTRUTH_HEADER = (
     "b_w_RS_S_x [rad s^-1],b_w_RS_S_y [rad s^-1],b_w_RS_S_z [rad s^-1],"
     "b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]"
 )
-IMU_DIR = Path("mav0/imu0")
-GROUNDTRUTH_DIR = Path("mav0/state_groundtruth_estimate0")
 
 
 def write_imu(run_dir: Path, samples: imu.ImuSamples, params: imu_config.ImuParams, t_bs: np.ndarray, pose: dict[str, np.ndarray],

@@ -31,18 +31,11 @@ from typing import Any
 import numpy as np
 
 from twin.errors import InputError
+from twin.runfolder.layout import GROUNDTRUTH_DATA, IMU_DATA, IMU_RAW, TRACE_COLUMNS
 from twin.sensor.rotation import quat_to_mat
 
-# trace.csv's columns, as twin.runfolder.runs.TRACE_COLUMNS (docs/design.md). Not imported
-# from there: twin.runfolder.runs pulls in scipy through twin.runfolder.csvio (0.3 s), which the
-# recording helper of twin.view would pay for nothing; tests/test_viz.py
-# holds the two equal.
-TRACE_COLUMNS = ("time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad", "rate_rad_s", "command")
 
 AXES = ("pitch", "roll")  # the two orientations of twin.rig.plant
-IMU_DATA = Path("mav0/imu0/data.csv")
-IMU_RAW = Path("mav0/imu0/raw.csv")
-GROUNDTRUTH_DATA = Path("mav0/state_groundtruth_estimate0/data.csv")
 # The MAX21100's registers are int16 (twin/sensor/imu_config.py): a count on a rail is a
 # saturated sample (or one exactly at full scale, which reads the same).
 INT16_MIN, INT16_MAX = -32768, 32767

@@ -35,8 +35,9 @@ import numpy as np
 from twin.runfolder import csvio
 from twin.cli import atomic_dir
 from twin.params import REPO_DIR
+from twin.runfolder.layout import (  # noqa: F401 - the contract's names, read from here by the writers and the tests
+    GROUNDTRUTH_DATA, GROUNDTRUTH_DIR, IMU_DATA, IMU_DIR, IMU_RAW, IMU_SENSOR_YAML, TRACE_COLUMNS)
 
-TRACE_COLUMNS = ("time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad", "rate_rad_s", "command")
 
 
 TIME_BASE_CYCLES = "cycles"  # the twin's: time = cycle x 1e-4 s

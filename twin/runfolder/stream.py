@@ -37,6 +37,7 @@ import numpy as np
 from twin.rig import loop, metrics
 from twin.sensor import groundtruth, imu, imu_config
 from twin.runfolder import csvio, euroc
+from twin.runfolder.layout import TRACE_COLUMNS
 from twin.sea.profile import TABLE_STEP_S
 
 CHUNK_CYCLES = 10000  # one second at 10 kHz: the IMU model's pieces, for both sinks
@@ -80,8 +81,6 @@ class FileSink:
     """Each chunk's rows appended to the run folder's files as they come: a streamed run."""
 
     def __init__(self, folder: Path, imu_params, frame):
-        from twin.runfolder.runs import TRACE_COLUMNS
-
         # Inside runs.atomic_dir's temporary folder: complete before it is renamed into place.
         self._files = [csvio.CsvAppender.create(folder / "trace.csv", ",".join(TRACE_COLUMNS))]
         if imu_params is not None:

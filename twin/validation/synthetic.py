@@ -35,7 +35,8 @@ import numpy as np
 
 from twin.runfolder import csvio, runs
 from twin.cli import atomic_dir
-from twin.runfolder.rundata import GROUNDTRUTH_DATA, IMU_DATA, IMU_RAW, TRACE_COLUMNS, _read_named, _read_positional
+from twin.runfolder.layout import GROUNDTRUTH_DATA, IMU_DATA, IMU_RAW, TRACE_COLUMNS
+from twin.runfolder.rundata import _read_named, _read_positional
 
 MEASURED = ("encoder_rad", "command")  # what the device measures or computes from measurements
 LINEAR = MEASURED + ("reference_rad",)  # continuous signals: linear interpolation

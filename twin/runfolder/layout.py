@@ -1,0 +1,20 @@
+"""The run folder's names (docs/design.md): its files and trace.csv's columns, the one place they are set.
+
+It imports nothing, so that the lightest reader (twin.view's recording
+helper, through twin.runfolder.rundata) has them without the writers' imports.
+"""
+
+from pathlib import Path
+
+META = "meta.json"
+PROFILE = "profile.csv"
+TRACE = "trace.csv"
+TRACE_COLUMNS = ("time_s", "reference_rad", "target_rad", "step_index", "encoder_rad", "angle_rad", "rate_rad_s", "command")
+
+# The IMU's files, in the EuRoC/ASL layout (twin/runfolder/euroc.py writes them).
+IMU_DIR = Path("mav0/imu0")
+GROUNDTRUTH_DIR = Path("mav0/state_groundtruth_estimate0")
+IMU_DATA = IMU_DIR / "data.csv"  # SI samples in S
+IMU_RAW = IMU_DIR / "raw.csv"  # the registers' counts
+IMU_SENSOR_YAML = IMU_DIR / "sensor.yaml"
+GROUNDTRUTH_DATA = GROUNDTRUTH_DIR / "data.csv"
