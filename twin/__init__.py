@@ -27,7 +27,7 @@ def _quiet_interrupt_while_starting() -> None:
     """A command stopped by Ctrl-C while it is still importing (mujoco, numpy: a second or more) says one line.
 
     Only for a command being started (``python -m twin.X``, whose sys.argv[0]
-    is "-m" while the module is found, or a tools/ script), never for a
+    is "-m" while the module is found, a ``twin-X`` console script, or a tools/ script), never for a
     library user's process; twin.cli.run_main puts Python's own handler back
     as a command's main() begins, so that Ctrl-C there raises KeyboardInterrupt.
     """
@@ -36,7 +36,8 @@ def _quiet_interrupt_while_starting() -> None:
     import sys
 
     argv0 = sys.argv[0] if sys.argv else ""
-    if argv0 != "-m" and os.path.basename(os.path.dirname(os.path.abspath(argv0))) != "tools":
+    console_script = os.path.basename(argv0).startswith("twin-")  # twin-run etc. (twin/console.py)
+    if argv0 != "-m" and not console_script and os.path.basename(os.path.dirname(os.path.abspath(argv0))) != "tools":
         return
     if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
         return  # someone chose another handler: theirs
