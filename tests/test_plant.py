@@ -450,3 +450,12 @@ def test_open_loop_trace_follows_the_trace_csv_convention(motor):
     np.testing.assert_allclose(trace.time_s, np.arange(100) * 1e-3, atol=1e-12)
     assert trace.rate_rad_s[0] == 0.0 and trace.angle_rad[0] == 0.0  # state before the first command
     np.testing.assert_allclose(trace.rate_rad_s, 0.5 * eq16_step(trace.time_s + DT_S / 2), atol=5e-3)
+
+
+def test_an_install_without_the_assets_says_how_to_install(tmp_path, monkeypatch):
+    """A wheel (pip install . without -e) has no assets/: the first parameter file read says what to do, in one line."""
+    from twin import params
+
+    monkeypatch.setattr(params, "PARAMS_DIR", tmp_path / "site-packages" / "assets" / "params")
+    with pytest.raises(InputError, match=r"not installed: twin runs from a clone .*pip install -e"):
+        plant.load_motor(params.default_path("motor"))

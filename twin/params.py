@@ -30,6 +30,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         with path.open("rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
+        if not PARAMS_DIR.is_dir() and path.parent == PARAMS_DIR:
+            # A wheel (pip install . without -e) carries the package, not the repository's assets/.
+            raise InputError(f"{path}: the shipped parameter files are not installed: twin runs from a clone of its "
+                             "repository, installed with `pip install -e .` (README)") from None
         raise InputError(f"{path}: no such parameter file") from None
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
