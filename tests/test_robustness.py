@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 import numpy as np
+import pytest
 
 from twin.validation import robustness
 from twin.cli import run_main
@@ -47,3 +48,24 @@ def test_the_command_writes_its_table_and_refuses_a_foreign_folder(tmp_path, cap
     assert len(err) == 1 and "holds other files" in err[0]
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
     assert run_main(study_main, ["--out", str(tmp_path / "x"), "--noise-mrad", "-1"]) == 2
+
+
+def test_hold_error_is_the_largest_error_of_settled_holds():
+    """A hand-made reference: still for 0.3 s, a move, still for 0.5 s; the error is 5 mrad while it moves,
+    3 mrad in the first 0.2 s after each stillness begins (settling), 1 mrad after."""
+    t = np.arange(0, 1.0, 1e-3)
+    ref = np.where(t < 0.3, 0.0, np.where(t < 0.5, (t - 0.3) * 2.0, 0.4))
+    err = np.where((t > 0.3) & (t < 0.5), 5e-3, 1e-3)  # the reference first differs at t = 0.301
+    err[(t < 0.2) | ((t >= 0.5) & (t < 0.7))] = 3e-3
+    assert robustness.hold_error_rad(t, ref, err) == pytest.approx(1e-3)
+    assert np.isnan(robustness.hold_error_rad(t, t * 0.1, err))  # always moving: no holds
+
+
+def test_the_static_pose_profile_holds_on_the_ideal_plant_and_not_at_the_grids_corner():
+    case = robustness.static_pose_cases()[0]
+    ideal = robustness.track(case, robustness.Disturbance())
+    assert robustness.holds({"wave": case.wave, **ideal}) and ideal["slip_s"] == 0.0
+    assert ideal["hold_error_rad"] < 0.2e-3 < ideal["maxe_rad"]  # within a count of its poses; the moves lag 10 ms
+    # The corner of the acceptance grid: the schedule slips by about 0.5 s, and the holds miss their poses.
+    rough = robustness.track(case, robustness.Disturbance(friction_n_m=3e-3, cogging_n_m=3e-3, encoder_noise_rad=0.5e-3))
+    assert not robustness.holds({"wave": case.wave, **rough}) and rough["slip_s"] > 0.2

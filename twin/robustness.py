@@ -3,6 +3,7 @@
     python -m twin.robustness --out runs/robustness            # the full grid, about 5 min on 2 cores
     python -m twin.robustness --quick --out runs/robustness    # the corners only, about 1 min
     python -m twin.robustness --friction-mnm 0 5 --motor-params calib/motor.toml --out runs/x
+    python -m twin.robustness --quick --static-poses --out runs/x   # the IMU calibration profile too
 
 Writes OUT/results.csv (one row per profile and disturbance), OUT/README.md
 (the worst over profiles and cogging phases per disturbance, and how many
@@ -45,6 +46,8 @@ def parse_args(argv):
     p.add_argument("--noise-mrad", type=float, nargs="+", help="encoder noise levels, rms [mrad]")
     p.add_argument("--inl-mrad", type=float, nargs="+", default=[0.0], help="encoder INL amplitudes [mrad] (default 0)")
     p.add_argument("--seeds", type=int, default=10, help="irregular seeds 0..N-1 per axis (default 10)")
+    p.add_argument("--static-poses", action="store_true",
+                   help="also the IMU calibration profile (assets/profiles/static_poses.csv), judged by its holds and slip")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: one per core)")
     p.add_argument("--motor-params", default=None, help="motor TOML the disturbances are added to")
     p.add_argument("--encoder-params", default=None, help="encoder TOML")
@@ -76,7 +79,7 @@ def _progress(t0: float):
     return show
 
 
-def report(rows: list[dict], worst: list[dict], title: str, command: str) -> str:
+def report(rows: list[dict], worst: list[dict], title: str, command: str, poses: list[dict]) -> str:
     held = sum(robustness.holds(r) for r in rows)
     lines = [f"# Robustness: {title}", "", f"`{command}`", "",
              f"{held} of {len(rows)} runs hold MAXE < {robustness.PAPER_MAXE_RAD} rad and slip < "
@@ -89,6 +92,17 @@ def report(rows: list[dict], worst: list[dict], title: str, command: str) -> str
         lines.append(f"| {w['friction_n_m'] * 1e3:g} | {w['cogging_n_m'] * 1e3:g} | {w['encoder_noise_rad'] * 1e3:g} | "
                      f"{w['inl_rad'] * 1e3:g} | {w['held']}/{w['cases']} | {w['maxe_rad']:.4f} | {w['worst_case']} | "
                      f"{w['mae_rad']:.4f} | {w['slip_s'] * 1e3:.0f} |")
+    if poses:
+        lines += ["", f"The IMU calibration profile (static poses): a run holds when every settled hold "
+                      f"stays within {robustness.HOLD_LIMIT_RAD * 1e3:g} mrad of its pose on the clock (the calibration finds "
+                      f"its holds by the encoder's rate, so slip costs it nothing until it outlasts the 0.2 s settling); "
+                      f"{sum(robustness.holds(r) for r in poses)} of {len(poses)} hold.", "",
+                  "| friction [mN m] | cogging [mN m] | phase [rad] | encoder noise [mrad] | INL [mrad] | axis | holds | hold error [mrad] | slip [ms] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in poses:
+            lines.append(f"| {r['friction_n_m'] * 1e3:g} | {r['cogging_n_m'] * 1e3:g} | {r['cogging_phase_rad']:.2f} | "
+                         f"{r['encoder_noise_rad'] * 1e3:g} | {r['inl_rad'] * 1e3:g} | {r['axis']} | "
+                         f"{'yes' if robustness.holds(r) else 'no'} | {r['hold_error_rad'] * 1e3:.2f} | {r['slip_s'] * 1e3:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -109,12 +123,14 @@ def main(argv: list[str] | None = None) -> int:
               "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))}
     disturbances = robustness.grid([f * 1e-3 for f in levels["friction_mnm"]], [c * 1e-3 for c in levels["cogging_mnm"]],
                                    levels["phase_rad"], [n * 1e-3 for n in levels["noise_mrad"]], [i * 1e-3 for i in a.inl_mrad])
-    cases = robustness.paper_cases(range(a.seeds))
+    cases = robustness.paper_cases(range(a.seeds)) + (robustness.static_pose_cases() if a.static_poses else [])
     print(f"{len(cases)} profiles x {len(disturbances)} disturbances = {len(cases) * len(disturbances)} runs on {a.workers} worker(s)")
     t0 = time.perf_counter()
     rows = robustness.study(cases, disturbances, a.workers, _progress(t0), **params)
     if sys.stderr.isatty():
         print(file=sys.stderr)
+    rows, poses = ([r for r in rows if r["wave"] != robustness.STATIC_POSES],
+                   [r for r in rows if r["wave"] == robustness.STATIC_POSES])
     worst = robustness.worst_by_disturbance(rows)
     title = a.title or "the shipped parameters"
     command = "python -m twin.robustness " + shlex.join(argv if argv is not None else sys.argv[1:])
@@ -122,9 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     with atomic_file(out / "results.csv") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(rows[0].keys())
-        w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows)
+        w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows + poses)
     with atomic_file(out / "README.md") as f:
-        f.write(report(rows, worst, title, command))
+        f.write(report(rows, worst, title, command, poses))
     from twin.viewing import plots
 
     plots.save(plots.robustness_figure(worst, title), out / "robustness.png")

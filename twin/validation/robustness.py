@@ -29,6 +29,14 @@ from twin.rig.encoder import Encoder, EncoderParams, load_encoder
 PAPER_MAXE_RAD = 0.012
 # The issue's acceptance for a rig that still follows: slip under 20 ms (two table steps).
 SLIP_LIMIT_S = 0.020
+# The IMU calibration profile (assets/profiles/static_poses.csv: 14 holds, 2 constant-rate sweeps), a case beside
+# the wave profiles. Its MAXE is not the paper's measure: its 0.5 s moves and 2 rad/s sweeps lag by Algorithm 1's
+# 10 ms by construction (0.021 rad on the ideal plant). The calibration finds its holds by the encoder's rate
+# (twin/sensor/imu_calibration.py), so a late schedule costs it nothing as long as every settled hold is within the
+# controller's own step threshold er_th (Alg. 1 line 4: 1 mrad) of its pose on the clock, which a slip beyond the
+# 0.2 s settling breaks too. That is the case's test; its slip is reported beside it.
+STATIC_POSES = "static_poses"
+HOLD_LIMIT_RAD = 0.001
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +52,7 @@ class Disturbance:
 
 @dataclasses.dataclass(frozen=True)
 class Case:
-    """One profile: axis, wave ('regular' or 'irregular') and seed (the irregular phases, the encoder's noise)."""
+    """One profile: axis, wave ('regular', 'irregular' or STATIC_POSES) and seed (the irregular phases, the encoder's noise)."""
 
     axis: str
     wave: str
@@ -56,6 +64,18 @@ def paper_cases(irregular_seeds: Iterable[int] = range(10)) -> list[Case]:
     cases = [Case(axis, "regular") for axis in plant.AXES]
     cases += [Case(axis, "irregular", s) for axis in plant.AXES for s in irregular_seeds]
     return cases
+
+
+def static_pose_cases() -> list[Case]:
+    """The IMU calibration profile, once: the same table on either mounting, and the rotor's dynamics do not
+    depend on it (measured: pitch and roll give the same bits at every corner of the grid)."""
+    return [Case("pitch", STATIC_POSES)]
+
+
+def _profile_name(wave: str) -> str:
+    from twin.params import ASSETS_DIR
+
+    return str(ASSETS_DIR / "profiles" / "static_poses.csv") if wave == STATIC_POSES else wave
 
 
 def grid(friction_n_m: Iterable[float], cogging_n_m: Iterable[float], cogging_phase_rad: Iterable[float],
@@ -88,7 +108,7 @@ def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = No
 
     motor, enc_params = disturbed(motor or plant.load_motor(), encoder or load_encoder(), d)
     controller = controller or load_controller(command_limit=plant.command_limit(motor))
-    prof = build_profile(case.wave, case.axis, None, case.seed)
+    prof = build_profile(_profile_name(case.wave), case.axis, None, case.seed)
     model = plant.build_model(case.axis, motor, mount or plant.load_mount())
     # The encoder's stream of twin.run for this seed (twin/run.py spawns the same two).
     stream, _ = np.random.SeedSequence(case.seed if encoder_seed is None else encoder_seed).spawn(2)
@@ -99,10 +119,24 @@ def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = No
 
 def track(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
           encoder: EncoderParams | None = None, controller: ControllerParams | None = None) -> dict:
-    """One closed-loop run of case under d: Table III metrics, slip and whether it finished."""
+    """One closed-loop run of case under d: Table III metrics, slip, whether it finished, and the settled holds' error."""
     trace, reference = closed_loop(case, d, motor, mount, encoder, controller)
-    m = metrics.tracking(trace.sensor("rotor_angle")[:, 0] - reference)
-    return {**m, "slip_s": trace.slip_cycles / CONTROL_RATE_HZ, "finished": bool(trace.finished)}
+    error = trace.sensor("rotor_angle")[:, 0] - reference
+    m = metrics.tracking(error)
+    return {**m, "slip_s": trace.slip_cycles / CONTROL_RATE_HZ, "finished": bool(trace.finished),
+            "hold_error_rad": hold_error_rad(trace.full_time_s, reference, error)}
+
+
+def hold_error_rad(time_s: np.ndarray, reference_rad: np.ndarray, error_rad: np.ndarray) -> float:
+    """The largest |error| where the reference has stood still for the IMU calibration's settling time; NaN without holds."""
+    from twin.sensor.imu_calibration import HOLD_SETTLE_S
+
+    moved = np.flatnonzero(np.diff(reference_rad) != 0.0) + 1  # the cycles whose reference differs from the one before
+    # The time the reference last moved, at each cycle; the run's start counts as a move (the loop starts there).
+    idx = np.searchsorted(moved, np.arange(len(time_s)), side="right") - 1
+    last_move_s = np.where(idx >= 0, time_s[moved[np.maximum(idx, 0)]] if len(moved) else time_s[0], time_s[0])
+    settled = time_s - last_move_s >= HOLD_SETTLE_S
+    return float(np.max(np.abs(error_rad[settled]))) if settled.any() else float("nan")
 
 
 def _one(job):
@@ -135,7 +169,10 @@ def study(cases: list[Case], disturbances: list[Disturbance], workers: int = 1,
 
 
 def holds(row: dict) -> bool:
-    """The rig still follows: MAXE under the paper's bound, slip under two steps, and finished."""
+    """The rig still follows: MAXE under the paper's bound, slip under two steps, and finished (the static poses:
+    each settled hold within er_th of its pose, and finished)."""
+    if row.get("wave") == STATIC_POSES:
+        return row["hold_error_rad"] < HOLD_LIMIT_RAD and row["finished"]
     return row["maxe_rad"] < PAPER_MAXE_RAD and row["slip_s"] < SLIP_LIMIT_S and row["finished"]
 
 
