@@ -86,20 +86,13 @@ CHECKED = ("angle_residual_rms_rad", "tracking_rmse_diff_rad", "tracking_maxe_di
 
 def _twin_like(hw: rundata.RunData, out: Path, motor_path: Path, imu_path: Path) -> Path:
     """A twin run of the hardware run's profile, axis, duration and seed with the given files."""
-    from twin import run as twin_run
+    import twin
 
-    argv = ["--profile", str(hw.meta.get("profile")), "--axis", hw.axis, "--seed", str(int(hw.meta.get("seed") or 0)),
-            "--out", str(out), "--quiet", "--motor-params", str(motor_path), "--imu-params", str(imu_path)]
-    if hw.meta.get("duration_s"):
-        argv += ["--duration", repr(float(hw.meta["duration_s"]))]
-    if hw.imu is None:
-        argv.append("--no-imu")
-    import contextlib
-    import io
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        twin_run.main(argv)
-    return out
+    name = str(hw.meta.get("profile"))
+    params = twin.load_params(motor=motor_path, imu_path=imu_path, sea=name in ("regular", "irregular"))
+    duration = float(hw.meta["duration_s"]) if hw.meta.get("duration_s") else None
+    run = twin.simulate(name, hw.axis, int(hw.meta.get("seed") or 0), duration, params, imu=None if hw.imu is None else "default")
+    return run.write(out)
 
 
 def check_improvement(hw_dir: str, base: tuple[Path, Path], fitted: tuple[Path, Path], work: Path) -> dict:

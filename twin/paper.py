@@ -16,10 +16,8 @@ assumptions, docs/fidelity.md); `--encoder-noise-rad` sets another noise.
 
 from __future__ import annotations
 
-import contextlib
-import io
+import dataclasses
 import os
-import re
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -33,18 +31,17 @@ from twin.runfolder import csvio
 from twin.cli import Parser, atomic_file, run_main
 from twin.rig.encoder import load_encoder
 from twin.errors import InputError
-from twin.params import default_path
 from twin.validation.table3 import PAPER_TABLE_III, PROFILES
 
 PAPER_BANDWIDTH_HZ = 100.0  # section V: "The bandwidth is around 100 Hz" (Fig. 9)
 
 
-def _one_run(args: tuple[str, list[str]]) -> str:
-    from twin import run as twin_run
+def _one_run(job: tuple) -> str:
+    """One twin run of the ensemble, written as a run folder: (out, profile, axis, seed, imu, params)."""
+    import twin
 
-    out, argv = args
-    with contextlib.redirect_stdout(io.StringIO()):
-        twin_run.main(argv + ["--out", out, "--quiet"])
+    out, profile_name, axis, seed, imu, params = job
+    twin.simulate(profile_name, axis, seed, params=params, imu=imu).write(out)
     return out
 
 
@@ -92,19 +89,20 @@ def main(argv: list[str] | None = None) -> int:
     bandwidths = {v: tuning.bandwidth_hz(float(np.interp(v, table["speeds_rad_s"], table["kp_per_rad"])), float(np.interp(v, table["speeds_rad_s"], table["ki_per_rad_s"]))) for v in (0.05, 7.5, 15.0)}
 
     runs_dir = out / "runs"
+    from twin.sim.rigparams import load_params
+
+    shipped = load_params()
+    noisy = dataclasses.replace(shipped, encoder=dataclasses.replace(shipped.encoder, noise_rms_rad=args.encoder_noise_rad))
     with tempfile.TemporaryDirectory() as tmp:
-        enc = Path(tmp) / "encoder.toml"
-        enc.write_text(re.sub(r"(?m)^noise_rms_rad = .*$", f"noise_rms_rad = {args.encoder_noise_rad!r}", default_path("encoder").read_text()))
-        jobs = [(str(runs_dir / "chirp_pitch"), ["--profile", "chirp", "--axis", "pitch", "--no-imu"])]
+        jobs = [(str(runs_dir / "chirp_pitch"), "chirp", "pitch", 0, None, shipped)]
         for wave, axis in PROFILES:
-            jobs.append((str(runs_dir / f"{wave}_{axis}_imu"), ["--profile", wave, "--axis", axis]))
+            jobs.append((str(runs_dir / f"{wave}_{axis}_imu"), wave, axis, 0, "default", shipped))
             # The same table in every repeat (the irregular phases of seed 0), as on the rig:
             # the run seed then varies only the encoder noise.
             table = Path(tmp) / f"{wave}_{axis}.csv"
             csvio.write_profile(table, profile.model_profile(axis, wave, 20.0, 0))
             for seed in range(args.runs):
-                jobs.append((str(runs_dir / f"{wave}_{axis}" / f"seed{seed:02d}"),
-                             ["--profile", str(table), "--axis", axis, "--seed", str(seed), "--no-imu", "--encoder-params", str(enc)]))  # fmt: skip
+                jobs.append((str(runs_dir / f"{wave}_{axis}" / f"seed{seed:02d}"), str(table), axis, seed, None, noisy))
         print(f"running {len(jobs)} twin runs on {args.workers} worker(s) ...", flush=True)
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             for k, _ in enumerate(pool.map(_one_run, jobs, chunksize=4), 1):
