@@ -162,6 +162,35 @@ def test_a_csv_profile_beyond_the_encoders_pi_is_refused_by_run_and_upload(in_tm
     assert sorted(p.name for p in in_tmp.iterdir()) == ["far.csv"]
 
 
+def test_upload_refuses_controller_settings_the_link_does_not_carry(in_tmp, capsys):
+    from twin.hardware.upload import main as upload
+
+    handing_on = edited("controller", in_tmp, "hand_on_waits", "true")
+    refused(capsys, upload, ["--port", "/dev/no-such-port", "--profile", "regular", "--controller-params", str(handing_on)],
+            "not sent over the link", "--no-params")
+    fed = edited("controller", in_tmp, "friction_n_m", "0.002")
+    refused(capsys, upload, ["--port", "/dev/no-such-port", "--profile", "regular", "--controller-params", str(fed)],
+            "not sent over the link")
+
+
+def test_compensation_is_converted_with_the_motors_torque_and_checked(in_tmp, capsys):
+    from twin.rig import plant
+    from twin.rig.controller import load_controller
+    from twin.errors import InputError
+
+    motor = plant.load_motor()
+    per_unit = motor.driver_gain_v_per_unit * motor.torque_constant_n_m_a / motor.resistance_ohm  # stall torque g K / R
+    fed = edited("controller", in_tmp, "friction_n_m", "0.002")
+    p = load_controller(fed, command_limit=2.0, torque_per_command_n_m=plant.torque_per_command(motor))
+    assert p.friction_ff == pytest.approx(0.002 / per_unit, rel=1e-12) and p.cogging_ff == 0.0 and p.cogging_ff_poles == 264.0
+    with pytest.raises(InputError, match="torque per command"):
+        load_controller(fed, command_limit=2.0)
+    with pytest.raises(InputError, match="'cogging_n_m' must be >= 0"):
+        load_controller(edited("controller", in_tmp, "cogging_n_m", "-0.001"), torque_per_command_n_m=0.18)
+    refused(capsys, twin_run, ["--controller-params", str(edited("controller", in_tmp, "cogging_poles", "2.5")), "--out", "r"],
+            "cogging_poles")
+
+
 def test_a_model_profile_made_infeasible_by_wave_params_is_refused_before_it_runs(in_tmp, capsys):
     waves = edited("waves", in_tmp, "moment_amplitude_n_m", "5.0e10")  # 100x eq. (14)'s moment
     refused(capsys, twin_run, ["--wave-params", str(waves), "--out", "r"], "regular:")

@@ -1,5 +1,6 @@
 """The sequence controller held to Algorithms 1 and 2 on hand-worked cases."""
 
+import math
 import numpy as np
 import pytest
 
@@ -50,7 +51,57 @@ def test_step_advances_only_after_100_cycles_and_small_error():
         c.step(0.0038)  # error = +1.2 mrad > 1 mrad
     assert c.cs == 1 and c.slip_cycles == 7
     c.step(0.0041)  # 0.9 mrad: advance
-    assert c.cs == 2 and c.slip_cycles == 7
+    assert c.cs == 2 and c.slip_cycles == 7 and c.max_slip_cycles == 7  # the printed apd = 0: the slip stays
+
+
+def test_a_wait_is_handed_on_to_the_next_step():
+    """Deviation 8 (hand_on_waits): the 7 cycles a step waited are the next step's first 7, back on the clock."""
+    c = SequenceController(params(hand_on_waits=True), [0.0, 0.005, 0.01, 0.02])
+    for _ in range(200):
+        c.step(0.0)
+    assert c.cs == 1 and c.apd == 100
+    for _ in range(7):
+        c.step(0.0038)  # error = +1.2 mrad > 1 mrad
+    assert c.cs == 1 and c.slip_cycles == 7
+    c.step(0.0041)  # 0.9 mrad: advance
+    assert c.cs == 2 and c.apd == 8 and c.slip_cycles == 0 and c.max_slip_cycles == 7
+    for _ in range(92):
+        c.step(0.01)  # on target: the step's time ends at apd 100, 93 cycles after it began
+    assert c.cs == 2 and c.apd == 100
+    c.step(0.01)
+    assert c.cs == 3 and c.apd == 1 and c.max_slip_cycles == 7
+
+
+def test_a_wait_hands_on_at_most_one_step():
+    """Deviation 8's bound: a step that waited more than a whole step gives the next one its whole time, no more
+    (a target never runs more than a step ahead of the rotor), and the rest of the wait stays as slip."""
+    c = SequenceController(params(hand_on_waits=True), [0.0, 0.01, 0.02, 0.03, 0.04])
+    for _ in range(101):
+        c.step(0.0)
+    assert c.cs == 1
+    for _ in range(350):
+        c.step(0.0)  # 10 mrad behind: waits 251 cycles past its time
+    assert c.cs == 1 and c.slip_cycles == 251
+    c.step(0.01)  # reached: step 2 starts with its whole time spent
+    assert c.cs == 2 and c.apd == 101 and c.slip_cycles == 152 and c.max_slip_cycles == 251
+    c.step(0.02)  # and ends at once, handing on the one cycle it overran
+    assert c.cs == 3 and c.apd == 2 and c.slip_cycles == 151
+
+
+def test_feedforward_adds_friction_in_the_moves_direction_and_cancels_cogging():
+    """Deviation 9 by hand: friction_ff signed by tps[cs] - tps[cs - 1] (none on step 0 or while the table holds
+    still), minus cogging_ff sin(poles cp + phase)."""
+    ff = dict(friction_ff=0.03, cogging_ff=0.02, cogging_ff_poles=264.0, cogging_ff_phase_rad=0.4)
+    plain, c = (SequenceController(params(**kw), [0.0, 0.0, -0.002, -0.002]) for kw in ({}, ff))
+    seen = []
+    for k in range(330):
+        cp = 0.00001 * k  # ahead of every target: each step advances on time
+        mc0, mc = plain.step(cp), c.step(cp)
+        seen.append((c.cs, mc - mc0 + 0.02 * math.sin(264.0 * cp + 0.4)))
+    by_step = {cs: [d for s, d in seen if s == cs] for cs in (0, 1, 2, 3)}
+    assert max(abs(d) for d in by_step[0] + by_step[1] + by_step[3]) < 1e-15  # step 0, and two steps that hold still
+    assert by_step[2] and all(d == pytest.approx(-0.03, abs=1e-15) for d in by_step[2])  # a move down: friction pushes down
+    assert (plain.cs, plain.apd) == (c.cs, c.apd)
 
 
 def test_line_17_is_signed_as_printed():

@@ -162,27 +162,30 @@ def test_chunks_concatenate_to_the_one_piece_run(fast):
 def test_a_windowed_table_steps_as_the_whole_table(fast):
     """A controller holding only a window of the table (streamed runs, bounded memory), slid along by
     iter_loop before each chunk, gives the whole table's run: an entry outside the window would be
-    an IndexError in Python and another number in C."""
+    an IndexError in Python and another number in C. With deviation 9 on, each step reads the
+    entry before it too."""
     src = profile.model_source("roll", "irregular", 4.0, 3)
     prof = src.whole()
     model = plant.build_model("roll", MOTOR)
-    ctrl = SequenceController(PARAMS, prof.angle_rad)
+    params = dataclasses.replace(PARAMS, friction_ff=0.004, cogging_ff=0.002, cogging_ff_poles=264.0, cogging_ff_phase_rad=0.3)
+    ctrl = SequenceController(params, prof.angle_rad)
     whole = loop.run_loop(model, ctrl, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
                           initial_angle_rad=float(prof.angle_rad[0]))
     asked = []
 
-    def window(cs, entries):
+    def window(first, entries):
         asked.append(entries)
-        return cs, src.rows(cs, entries).angle_rad
+        return first, src.rows(first, entries).angle_rad
 
-    ctrl2 = SequenceController(PARAMS, src.rows(0, 3).angle_rad, n_steps=src.n_rows)
+    ctrl2 = SequenceController(params, src.rows(0, 3).angle_rad, n_steps=src.n_rows)
     chunks = list(loop.iter_loop(model, ctrl2, Encoder(NOISY, np.random.default_rng(5)), MOTOR, trace_every=7,
                                  initial_angle_rad=float(prof.angle_rad[0]), chunk_cycles=2500, fast=fast, window=window))
     assert whole.slip_cycles > 0  # the schedule waited, so steps and the clock part
     np.testing.assert_array_equal(np.concatenate([c.trace for c in chunks]), whole.trace)
     np.testing.assert_array_equal(np.concatenate([c.sensors for c in chunks]), whole.sensors)
-    assert (ctrl2.cs, ctrl2.apd, ctrl2.integral, ctrl2.done, ctrl2.slip_cycles) == (ctrl.cs, ctrl.apd, ctrl.integral, ctrl.done, ctrl.slip_cycles)
-    assert set(asked) == {2500 // PARAMS.step_cycles + 2} and len(asked) == len(chunks)
+    state = ("cs", "apd", "integral", "done", "slip_cycles", "max_slip_cycles")
+    assert [getattr(ctrl2, n) for n in state] == [getattr(ctrl, n) for n in state]
+    assert set(asked) == {2 * (2500 // PARAMS.step_cycles) + 4} and len(asked) == len(chunks)
     with pytest.raises(ValueError, match="cannot loop"):
         SequenceController(PARAMS, prof.angle_rad[:5], loop=True, n_steps=src.n_rows)
 

@@ -31,8 +31,18 @@ def _readings(profile: str, axis: str, seed: int) -> np.ndarray:
     return run.trace["encoder_rad"]
 
 
-def test_the_firmware_steps_and_commands_as_the_python_port():
+# Deviation 9 on: the feedforward of 2 mN m friction and 1.5 mN m cogging (0.184 N m per unit of command),
+# the firmware's float32 sine (sc_sinf) against Python's math.sin.
+FEEDFORWARD = {"friction_ff": 0.002 / 0.184, "cogging_ff": 0.0015 / 0.184, "cogging_ff_poles": 264.0, "cogging_ff_phase_rad": 0.7}
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_the_firmware_steps_and_commands_as_the_python_port(feedforward):
+    import dataclasses
+
     params = load_params().run_controller()
+    if feedforward:
+        params = dataclasses.replace(params, **FEEDFORWARD)
     prof = build_profile("irregular", "pitch", 20.0, 3)
     cp = _readings("irregular", "pitch", 3)
     ref, fw = SequenceController(params, prof.angle_rad), FirmwareController(params, prof.angle_rad)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -66,6 +67,16 @@ def test_the_static_pose_profile_holds_on_the_ideal_plant_and_not_at_the_grids_c
     ideal = robustness.track(case, robustness.Disturbance())
     assert robustness.holds({"wave": case.wave, **ideal}) and ideal["slip_s"] == 0.0
     assert ideal["hold_error_rad"] < 0.2e-3 < ideal["maxe_rad"]  # within a count of its poses; the moves lag 10 ms
-    # The corner of the acceptance grid: the schedule slips by about 0.5 s, and the holds miss their poses.
-    rough = robustness.track(case, robustness.Disturbance(friction_n_m=3e-3, cogging_n_m=3e-3, encoder_noise_rad=0.5e-3))
-    assert not robustness.holds({"wave": case.wave, **rough}) and rough["slip_s"] > 0.2
+    # The corner of the acceptance grid: the holds miss their poses (friction stops the rotor short of them).
+    corner = robustness.Disturbance(friction_n_m=3e-3, cogging_n_m=3e-3, encoder_noise_rad=0.5e-3)
+    rough = robustness.track(case, corner)
+    assert not robustness.holds({"wave": case.wave, **rough}) and rough["hold_error_rad"] > 1e-3
+    # Deviations 8 and 9, the feedforward told of 80 % of the corner's friction and cogging (a calibration 20 % low):
+    # every hold on its pose.
+    from twin.rig import plant
+    from twin.rig.controller import load_controller
+
+    motor = plant.load_motor()
+    handing_on = dataclasses.replace(load_controller(command_limit=plant.command_limit(motor)), hand_on_waits=True)
+    fed = robustness.track(case, corner, controller=handing_on, compensate=0.8)
+    assert robustness.holds({"wave": case.wave, **fed}) and fed["hold_error_rad"] < 0.5e-3 and fed["slip_s"] < 0.02

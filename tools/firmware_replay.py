@@ -62,7 +62,8 @@ COMMAND_RTOL = 1e-5
 def firmware_params() -> ControllerParams:
     """The parameters the firmware header is generated from: controller.toml,
     gains.toml, and the motor's command limit, as twin.run uses them."""
-    return load_controller(command_limit=plant.command_limit(plant.load_motor()))
+    motor = plant.load_motor()
+    return load_controller(command_limit=plant.command_limit(motor), torque_per_command_n_m=plant.torque_per_command(motor))
 
 
 def float32_params(p: ControllerParams) -> ControllerParams:

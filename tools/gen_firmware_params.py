@@ -62,7 +62,8 @@ def sources_hash(paths: list[Path]) -> str:
 def header_text(paths: dict[str, Path]) -> str:
     motor = plant.load_motor(paths["motor"])
     limit = plant.command_limit(motor)
-    c = load_controller(paths["controller"], paths["gains"], command_limit=limit)
+    c = load_controller(paths["controller"], paths["gains"], command_limit=limit,
+                        torque_per_command_n_m=plant.torque_per_command(motor))
     enc = load_encoder(paths["encoder"])
     im = imu_config.load_imu(paths["imu"])
     divisor = imu_config.accel_bandwidth_divisor(im)  # load_imu has checked that one fits
@@ -90,6 +91,12 @@ def header_text(paths: dict[str, Path]) -> str:
         f"#define TWIN_VELOCITY_THRESHOLD_RAD_S {f32(c.velocity_threshold_rad_s)}  /* velocity_threshold_rad_s = {c.velocity_threshold_rad_s!r} */",
         f"#define TWIN_MU1 {f32(c.mu1)}  /* mu1 = {c.mu1!r} */",
         f"#define TWIN_MU2 {f32(c.mu2)}  /* mu2 = {c.mu2!r} */",
+        f"#define TWIN_HAND_ON_WAITS {'true' if c.hand_on_waits else 'false'}  /* hand_on_waits (deviation 8) */",
+        "/* [compensation] (deviation 9), in command units: N m / plant.torque_per_command; 0: off */",
+        f"#define TWIN_FRICTION_FF {f32(c.friction_ff)}  /* friction_ff = {c.friction_ff!r} */",
+        f"#define TWIN_COGGING_FF {f32(c.cogging_ff)}  /* cogging_ff = {c.cogging_ff!r} */",
+        f"#define TWIN_COGGING_FF_POLES {f32(c.cogging_ff_poles)}  /* cogging_ff_poles = {c.cogging_ff_poles!r} */",
+        f"#define TWIN_COGGING_FF_PHASE_RAD {f32(c.cogging_ff_phase_rad)}  /* cogging_ff_phase_rad = {c.cogging_ff_phase_rad!r} */",
         "",
         f"/* {rel['gains']}: the {n}-point gain table (continuous-time units, mu not folded in) */",
         f"#define TWIN_GAIN_POINTS {n}u",

@@ -4,6 +4,7 @@
     python -m twin.robustness --quick --out runs/robustness    # the corners only, about 1 min
     python -m twin.robustness --friction-mnm 0 5 --motor-params calib/motor.toml --out runs/x
     python -m twin.robustness --quick --static-poses --out runs/x   # the IMU calibration profile too
+    python -m twin.robustness --hand-on-waits --compensate 0.8 --out runs/x   # deviations 8 and 9, a calibration 20 % low
 
 Writes OUT/results.csv (one row per profile and disturbance), OUT/README.md
 (the worst over profiles and cogging phases per disturbance, and how many
@@ -14,6 +15,7 @@ cases still hold MAXE < 0.012 rad and slip < 20 ms) and OUT/robustness.png
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import shlex
 import sys
@@ -53,6 +55,11 @@ def parse_args(argv):
     p.add_argument("--encoder-params", default=None, help="encoder TOML")
     p.add_argument("--controller-params", default=None, help="controller TOML")
     p.add_argument("--gains", default=None, help="gain table TOML")
+    p.add_argument("--hand-on-waits", action="store_true",
+                   help="the controller hands each wait on to the next step (deviation 8; default: the controller file's)")
+    p.add_argument("--compensate", type=float, default=None, metavar="FRACTION",
+                   help="the controller's feedforward (deviation 9) cancels FRACTION of each cell's friction and cogging "
+                        "(1: a perfect calibration; default: the controller file's [compensation])")
     p.add_argument("--title", default=None, help="a line for the README and the figure (what was studied)")
     return p.parse_args(argv)
 
@@ -114,13 +121,19 @@ def main(argv: list[str] | None = None) -> int:
     for name, values in {**levels, "inl_mrad": a.inl_mrad}.items():
         if any(not np.isfinite(v) or (v < 0 and name != "phase_rad") for v in values):
             raise InputError(f"--{name.replace('_', '-')}: levels must be finite and not negative, got {values}")
+    if a.compensate is not None and not (np.isfinite(a.compensate) and a.compensate >= 0):
+        raise InputError(f"--compensate: a fraction >= 0, got {a.compensate}")
     if a.seeds < 0 or a.workers < 1:
         raise InputError("--seeds must be at least 0 and --workers at least 1")
     out = Path(a.out)
     check_out(out)
     motor = plant.load_motor(a.motor_params)
     params = {"motor": motor, "encoder": load_encoder(a.encoder_params),
-              "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))}
+              "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
+                                            torque_per_command_n_m=plant.torque_per_command(motor)),
+              "compensate": a.compensate}
+    if a.hand_on_waits:
+        params["controller"] = dataclasses.replace(params["controller"], hand_on_waits=True)
     disturbances = robustness.grid([f * 1e-3 for f in levels["friction_mnm"]], [c * 1e-3 for c in levels["cogging_mnm"]],
                                    levels["phase_rad"], [n * 1e-3 for n in levels["noise_mrad"]], [i * 1e-3 for i in a.inl_mrad])
     cases = robustness.paper_cases(range(a.seeds)) + (robustness.static_pose_cases() if a.static_poses else [])

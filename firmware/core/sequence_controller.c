@@ -24,6 +24,17 @@
  *    limit is not integrated.
  * 7. Lines 31-34 loop the profile; the controller stops at its end (after the
  *    last step's time has passed) unless asked to loop.
+ * 8. (An addition, off unless hand_on_waits.) A step that waited past its
+ *    time for the error threshold hands the wait on: the next step starts
+ *    with apd at the cycles it overran (at most one step), so its time ends
+ *    on the clock and Algorithm 2's remaining time is what is left of it. The
+ *    printed apd = 0 (line 19) makes every wait a permanent slip of the
+ *    schedule, which noise alone grows without bound.
+ * 9. (An addition, off when its parameters are 0.) Friction and cogging
+ *    feedforward: line 27's command adds friction_ff in the direction of the
+ *    step's move (tps[cs] - tps[cs - 1]; none while the table holds still) and
+ *    -cogging_ff sin(cogging_ff_poles cp + cogging_ff_phase_rad), the torques a
+ *    calibration measured (twin.calibrate), in command units.
  *
  * mu1 and mu2 scale the whole gain table, the initial gains included. As
  * printed, the error of the cycle in which a step advances is still the old
@@ -64,6 +75,11 @@ void sc_default_params(ControllerParams *p)
     p->mu1 = TWIN_MU1;
     p->mu2 = TWIN_MU2;
     p->command_limit = TWIN_COMMAND_LIMIT;
+    p->hand_on_waits = TWIN_HAND_ON_WAITS;
+    p->friction_ff = TWIN_FRICTION_FF;
+    p->cogging_ff = TWIN_COGGING_FF;
+    p->cogging_ff_poles = TWIN_COGGING_FF_POLES;
+    p->cogging_ff_phase_rad = TWIN_COGGING_FF_PHASE_RAD;
     p->gain_points = TWIN_GAIN_POINTS;
     for (uint32_t i = 0; i < SC_MAX_GAIN_POINTS; i++) {
         p->speeds_rad_s[i] = i < TWIN_GAIN_POINTS ? speeds[i] : 0;
@@ -91,6 +107,9 @@ const char *sc_check_params(const ControllerParams *p)
         return "command_limit must be positive";
     if (!(p->velocity_threshold_rad_s >= 0) || !isfinite(p->mu1) || !isfinite(p->mu2))
         return "velocity_threshold_rad_s, mu1 or mu2 not valid";
+    if (!(p->friction_ff >= 0) || !(p->cogging_ff >= 0) || !isfinite(p->friction_ff) || !isfinite(p->cogging_ff)
+        || !(p->cogging_ff_poles >= 0) || !isfinite(p->cogging_ff_poles) || !isfinite(p->cogging_ff_phase_rad))
+        return "feedforward terms not valid";
     if (p->gain_points < 1u || p->gain_points > SC_MAX_GAIN_POINTS)
         return "gain_points out of range";
     for (uint32_t i = 0; i < p->gain_points; i++) {
@@ -139,6 +158,7 @@ bool sc_init(SequenceController *sc, const ControllerParams *p, const sc_real *t
     sc->cycles = 0;
     sc->laps = 0;
     sc->saturated_cycles = 0;
+    sc->max_slip_cycles = 0;
     sc->done = false;
     sc->tkp = sc->kp[0]; /* initial PI parameters: the lowest speed's */
     sc->tki = sc->ki[0];
@@ -153,6 +173,49 @@ int32_t sc_slip_cycles(const SequenceController *sc)
     uint32_t apd = sc->apd < sc->sq_th ? sc->apd : sc->sq_th;
     uint32_t on_time = (sc->laps * sc->n + sc->cs) * sc->sq_th + apd;
     return (int32_t)(sc->cycles - on_time);
+}
+
+int32_t sc_max_slip_cycles(const SequenceController *sc)
+{
+    int32_t now = sc_slip_cycles(sc);
+    return now > sc->max_slip_cycles ? now : sc->max_slip_cycles;
+}
+
+#ifndef SC_DOUBLE
+/* sin(x) in float32 without libm, whose sinf reduces large arguments in a loop with no bound (the cycle
+ * budget needs one; the cogging argument reaches 264 pi). Cody-Waite reduction by pi/2 (three-part
+ * constant), then the Taylor series of sin or cos to x^9 / x^8 on |r| <= pi/4: error below 1e-7 there.
+ * Used for |x| < 2^20; the controller's arguments stay under 1000 rad. */
+float sc_sinf(float x)
+{
+    const float two_over_pi = 0.636619772f;
+    const float c1 = 1.5703125f, c2 = 4.83751297e-4f, c3 = 7.54978995e-8f; /* pi/2 = c1 + c2 + c3 */
+    float qf = x * two_over_pi;
+    int32_t q = (int32_t)(qf >= 0 ? qf + 0.5f : qf - 0.5f);
+    float r = ((x - (float)q * c1) - (float)q * c2) - (float)q * c3;
+    float r2 = r * r;
+    float s = r * (1.0f + r2 * (-1.0f / 6 + r2 * (1.0f / 120 + r2 * (-1.0f / 5040 + r2 * (1.0f / 362880)))));
+    float co = 1.0f + r2 * (-0.5f + r2 * (1.0f / 24 + r2 * (-1.0f / 720 + r2 * (1.0f / 40320))));
+    switch ((uint32_t)q & 3u) {
+    case 0u: return s;
+    case 1u: return co;
+    case 2u: return -s;
+    default: return -co;
+    }
+}
+#endif
+
+/* Deviation 9: the feedforward command for step cs at encoder angle cp. */
+static sc_real feedforward(const SequenceController *sc, sc_real cp)
+{
+    sc_real ff = 0;
+    if (sc->p.friction_ff > 0 && sc->cs > sc->tps_base) {
+        sc_real move = sc->tps[sc->cs - sc->tps_base] - sc->tps[sc->cs - 1u - sc->tps_base];
+        ff = move > 0 ? sc->p.friction_ff : move < 0 ? -sc->p.friction_ff : 0;
+    }
+    if (sc->p.cogging_ff > 0)
+        ff -= sc->p.cogging_ff * SC_SIN(sc->p.cogging_ff_poles * cp + sc->p.cogging_ff_phase_rad);
+    return ff;
 }
 
 void sc_gains_at(const SequenceController *sc, sc_real speed_rad_s, sc_real *kp, sc_real *ki)
@@ -231,8 +294,12 @@ sc_real sc_step(SequenceController *sc, sc_real cp)
 {
     sc_real error = sc->tps[sc->cs - sc->tps_base] - cp;
     if (error <= sc->p.error_threshold_rad && sc->apd >= sc->sq_th) { /* line 17, signed as printed */
+        int32_t slip = sc_slip_cycles(sc); /* a wait's slip peaks at its last cycle, the one before this */
+        uint32_t overrun = sc->apd - sc->sq_th;
+        if (slip > sc->max_slip_cycles)
+            sc->max_slip_cycles = slip;
         sc->cs += 1u;
-        sc->apd = 0;
+        sc->apd = !sc->p.hand_on_waits ? 0u : overrun < sc->sq_th ? overrun : sc->sq_th; /* deviation 8 */
         sc->integral = 0;
         sc->integral_c = 0;
     }
@@ -245,7 +312,7 @@ sc_real sc_step(SequenceController *sc, sc_real cp)
         sc->has_prv_cp = true;
         sc_update_pi_parameter(sc, cp);
     }
-    sc_real mc = sc->tkp * error + sc->tki * integral;
+    sc_real mc = sc->tkp * error + sc->tki * integral + feedforward(sc, cp); /* deviation 9 */
     sc_real limit = sc->p.command_limit;
     if (mc > limit || mc < -limit) { /* Constrained(mc), deviation 6 */
         mc = mc > 0 ? limit : -limit;
@@ -267,6 +334,8 @@ sc_real sc_step(SequenceController *sc, sc_real cp)
             sc->apd = 0;
             sc->laps += 1u;
         } else {
+            if (sc_slip_cycles(sc) > sc->max_slip_cycles)
+                sc->max_slip_cycles = sc_slip_cycles(sc);
             sc->done = true;
         }
     }

@@ -3,7 +3,7 @@
  * This is the C twin of twin/rig/controller.py: the same names (cs, apd,
  * integral, rps, prv_cp, tkp, tki, error, mc, cycles, laps,
  * saturated_cycles, done) and the same order of operations in sc_step() as in
- * SequenceController.step(), so the two can be read side by side. The seven
+ * SequenceController.step(), so the two can be read side by side. The
  * deviations from the printed pseudo-code are listed in sequence_controller.c
  * and in twin/rig/controller.py's docstring; the numbers are marked there too.
  *
@@ -13,7 +13,7 @@
  * expressions that guard float32 take the Python port's form, so the loop is
  * bit-identical to the Python port (tests/test_fastloop.py).
  *
- * Portable: no hardware access, no allocation, no libm beyond fabs, so the
+ * Portable: no hardware access, no allocation, no libm beyond fabs (and sin in the twin's build), so the
  * same file builds for the host tests, the twin and the target.
  */
 #ifndef SEQUENCE_CONTROLLER_H
@@ -26,10 +26,12 @@
 typedef double sc_real; /* the twin's build: the Python port's float64 */
 #define SC_LIT(x) x
 #define SC_FABS fabs
+#define SC_SIN sin
 #else
 typedef float sc_real; /* the target's build: every value a float32 */
 #define SC_LIT(x) x##f
 #define SC_FABS fabsf
+#define SC_SIN sc_sinf /* sequence_controller.c: libm's sinf has an unbounded loop (argument reduction) */
 #endif
 
 /* Room for the gain table: the paper's 20 points (section V) with margin for
@@ -48,6 +50,14 @@ typedef struct {
     sc_real mu1;                              /* Kp tune factor (Alg. 2) */
     sc_real mu2;                              /* Ki tune factor (Alg. 2) */
     sc_real command_limit;                    /* |mc| bound of Constrained(), command units */
+    bool hand_on_waits;                       /* deviation 8: a wait is handed on (false: the printed apd = 0) */
+    /* Deviation 9 (friction and cogging feedforward, off at 0): the command added
+     * for the friction a step's move meets, and the amplitude, count per
+     * revolution and phase of the cogging torque it cancels, in command units. */
+    sc_real friction_ff;                      /* command units, in the step's direction */
+    sc_real cogging_ff;                       /* command units: -cogging_ff sin(poles cp + phase) */
+    sc_real cogging_ff_poles;                 /* cogging periods per revolution (264 on the GBM5108) */
+    sc_real cogging_ff_phase_rad;             /* where a cogging period starts */
     uint32_t gain_points;                     /* entries used in the three arrays below */
     sc_real speeds_rad_s[SC_MAX_GAIN_POINTS]; /* strictly increasing (Fig. 8) */
     sc_real kp_per_rad[SC_MAX_GAIN_POINTS];   /* Kp at each speed [command / rad] */
@@ -82,6 +92,7 @@ typedef struct {
     uint32_t cycles;      /* cycles run (wraps after 2^32 cycles = 4.97 days at 10 kHz) */
     uint32_t laps;
     uint32_t saturated_cycles;
+    int32_t max_slip_cycles; /* the largest slip seen at a step's end (sc_max_slip_cycles adds the current one) */
     bool done;
 } SequenceController;
 
@@ -107,7 +118,16 @@ void sc_update_pi_parameter(SequenceController *sc, sc_real cp);
  * Must not be called once sc->done is set. */
 sc_real sc_step(SequenceController *sc, sc_real cp);
 
+#ifndef SC_DOUBLE
+/* sin in float32 without libm (deviation 9's cogging term); for |x| < 2^20. */
+float sc_sinf(float x);
+#endif
+
 /* How far the sequence is behind the clock, in control cycles (>= 0). */
 int32_t sc_slip_cycles(const SequenceController *sc);
+
+/* The most the sequence has been behind the clock so far, in control cycles (>= 0). With deviation 8 a
+ * slip can shrink again, so the run's slip is this, not the final sc_slip_cycles. */
+int32_t sc_max_slip_cycles(const SequenceController *sc);
 
 #endif /* SEQUENCE_CONTROLLER_H */

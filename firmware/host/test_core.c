@@ -99,7 +99,40 @@ static void test_step_advances_only_after_100_cycles_and_small_error(void)
         sc_step(&c, 0.0038f); /* error = +1.2 mrad > 1 mrad */
     CHECK(c.cs == 1 && sc_slip_cycles(&c) == 7);
     sc_step(&c, 0.0041f); /* 0.9 mrad: advance */
-    CHECK(c.cs == 2 && sc_slip_cycles(&c) == 7);
+    CHECK(c.cs == 2 && sc_slip_cycles(&c) == 7 && sc_max_slip_cycles(&c) == 7); /* the printed apd = 0 */
+    /* Deviation 8 on: the same waits, handed on; back on the clock. */
+    p.hand_on_waits = true;
+    CHECK(sc_init(&c, &p, tps, 4, false));
+    for (int i = 0; i < 200; i++)
+        sc_step(&c, 0.0f);
+    for (int i = 0; i < 7; i++)
+        sc_step(&c, 0.0038f);
+    sc_step(&c, 0.0041f);
+    CHECK(c.cs == 2 && c.apd == 8 && sc_slip_cycles(&c) == 0 && sc_max_slip_cycles(&c) == 7);
+}
+
+static void test_cogging_feedforward_sine(void)
+{
+    /* Deviation 9's float32 sine (no libm: its argument reduction has an unbounded loop) against
+     * double sin over the cogging argument's range, 264 cp + phase for |cp| <= pi, and past it. */
+    ControllerParams p = small_params();
+    p.cogging_ff = 1.0f;
+    p.cogging_ff_poles = 1.0f;
+    const float tps[] = {0.0f, 0.0f, 0.0f};
+    SequenceController c;
+    CHECK(sc_init(&c, &p, tps, 3, false));
+    float worst = 0.0f;
+    for (int i = -200000; i <= 200000; i++) {
+        float x = (float)i * 0.00451f; /* +-902 rad */
+        c.apd = 1;                      /* no gain update, error 0 - x: the P and I terms are known */
+        c.integral = 0;
+        c.tkp = 0;
+        c.tki = 0;
+        float mc = sc_step(&c, x);
+        float err = fabsf(mc + (float)sin((double)x));
+        worst = err > worst ? err : worst;
+    }
+    CHECK(worst < 2e-4f); /* float32's own rounding of |x| <= 902 rad is up to 3e-5 rad */
 }
 
 static void test_line_17_is_signed_as_printed(void)
@@ -380,6 +413,7 @@ int main(void)
     test_end_of_table_and_loop();
     test_never_reaching_threshold();
     test_integral_sum_does_not_drift();
+    test_cogging_feedforward_sine();
     test_check_params();
     test_as5048a();
     test_commutation();

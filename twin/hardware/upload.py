@@ -73,7 +73,13 @@ def main(argv: list[str] | None = None) -> int:
     prof = source.whole()
     motor = plant.load_motor(a.motor_params)
     profile_mod.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=a.profile)  # every table, model or CSV
-    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
+    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
+                                 torque_per_command_n_m=plant.torque_per_command(motor))
+    if not a.no_params and (controller.hand_on_waits or controller.friction_ff or controller.cogging_ff):
+        # The protocol sets thresholds and gains only; the device keeps what its firmware was built with.
+        raise InputError(f"{a.controller_params or 'controller.toml'}: hand_on_waits and [compensation] are not sent over "
+                         "the link; build the firmware with them (make -C firmware stm32 reads controller.toml) and upload "
+                         "with --no-params, or set them off")
     imu_params = imu_config.load_imu(a.imu_params) if a.imu_params else None
     table = np.asarray(prof.angle_rad, dtype=float)
 

@@ -506,7 +506,8 @@ def build_device(a, log=None) -> VirtualDevice:
     """A VirtualDevice from parsed arguments (the TOML files loaded, the pty opened)."""
     motor = plant.load_motor(a.motor_params)
     mount = plant.load_mount(a.mount_params)
-    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor))
+    controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
+                                 torque_per_command_n_m=plant.torque_per_command(motor))
     imu_params = imu_config.load_imu(a.imu_params)
     loop = TwinLoop(a.axis, motor, mount, load_encoder(a.encoder_params), imu_params, seed=a.seed)
     core = DeviceCore(controller, imu_params, table_capacity=a.capacity, telemetry_rate_hz=a.telemetry_rate_hz,

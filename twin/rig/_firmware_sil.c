@@ -19,7 +19,8 @@ size_t sil_size(void)
 }
 
 /* scalars: control_period_s, step_period_s, error_threshold_rad, velocity_period_s,
- * velocity_threshold_rad_s, mu1, mu2, command_limit (ControllerParams' order). */
+ * velocity_threshold_rad_s, mu1, mu2, command_limit, friction_ff, cogging_ff, cogging_ff_poles,
+ * cogging_ff_phase_rad, hand_on_waits (non-zero: true). */
 int sil_init(SequenceController *sc, const float *scalars, uint32_t gain_points, const float *speeds,
              const float *kp, const float *ki, const float *tps, uint32_t n, int loop)
 {
@@ -34,6 +35,11 @@ int sil_init(SequenceController *sc, const float *scalars, uint32_t gain_points,
     p.mu1 = scalars[5];
     p.mu2 = scalars[6];
     p.command_limit = scalars[7];
+    p.friction_ff = scalars[8];
+    p.cogging_ff = scalars[9];
+    p.cogging_ff_poles = scalars[10];
+    p.cogging_ff_phase_rad = scalars[11];
+    p.hand_on_waits = scalars[12] != 0.0f;
     p.gain_points = gain_points;
     for (uint32_t i = 0; i < SC_MAX_GAIN_POINTS; i++) {
         p.speeds_rad_s[i] = i < gain_points ? speeds[i] : 0.0f;
@@ -43,7 +49,7 @@ int sil_init(SequenceController *sc, const float *scalars, uint32_t gain_points,
     return sc_init(sc, &p, tps, n, loop != 0) ? 1 : 0;
 }
 
-/* One control cycle; state gets cs, done, saturated_cycles and the slip in cycles after it. */
+/* One control cycle; state gets cs, done, saturated_cycles, the slip and the largest slip in cycles after it. */
 float sil_step(SequenceController *sc, float cp, int64_t *state)
 {
     float mc = sc_step(sc, cp);
@@ -51,5 +57,6 @@ float sil_step(SequenceController *sc, float cp, int64_t *state)
     state[1] = sc->done;
     state[2] = sc->saturated_cycles;
     state[3] = sc_slip_cycles(sc);
+    state[4] = sc_max_slip_cycles(sc);
     return mc;
 }

@@ -32,6 +32,21 @@ each the evident intent of a slip in print:
    limit is not integrated.
 7. Lines 31-34 loop the profile; the twin stops at its end (after the last
    step's time has passed) unless asked to loop.
+8. (An addition, off unless `hand_on_waits`.) A step that waited past its
+   time for the error threshold hands the wait on: the next step starts
+   with apd at the cycles it overran (at most one step), so its time ends on
+   the clock and Algorithm 2's remaining time T_s is what is left of it. The
+   printed `apd = 0` (line 19), kept by default because the paper's rig runs
+   it, makes every wait a permanent slip of the schedule: with 0.5 mrad of
+   encoder noise alone the signed line 17 waits a cycle or two at about one
+   step in twenty, 8 ms over 20 s on a fast profile, without bound on a long
+   run (docs/fidelity.md, "Deviation 8").
+9. (An addition, off while its parameters are 0.) Friction and cogging
+   feedforward: line 27's command adds `friction_ff` in the direction of the
+   step's move (tps[cs] - tps[cs - 1]; none while the table holds still)
+   and `-cogging_ff sin(cogging_ff_poles cp + cogging_ff_phase_rad)`, the
+   torques a calibration measured, in command units (controller.toml
+   [compensation], converted with the motor's stall torque per unit).
 
 mu1 and mu2 scale the whole gain table, the initial gains included (the
 printed Alg. 2 scales only the gains it interpolates).
@@ -41,12 +56,15 @@ target's (line 16 precedes line 17); the new target applies from the next
 cycle, and the integrator restarts from that old error. Both are kept.
 
 A step advances only when its time has passed and the error is below the
-threshold, so the sequence can fall behind the clock: `slip_cycles` says by how much.
+threshold, so the sequence can fall behind the clock: `slip_cycles` says by
+how much now, `max_slip_cycles` the most so far (deviation 8 lets a slip
+shrink again when waits are handed on).
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +91,12 @@ class ControllerParams:
     speeds_rad_s: tuple[float, ...]  # the 20 table speeds, 0.05-15 rad/s (Fig. 8)
     kp_per_rad: tuple[float, ...]  # Kp at each speed [command units / rad]
     ki_per_rad_s: tuple[float, ...]  # Ki at each speed [command units / (rad s)]
+    hand_on_waits: bool = False  # deviation 8: a wait is handed on to the next step (False: the printed apd = 0)
+    # Deviation 9, the feedforward (0: off), in command units (load_controller converts controller.toml's N m).
+    friction_ff: float = 0.0  # added in the direction of the step's move
+    cogging_ff: float = 0.0  # amplitude of -sin(cogging_ff_poles cp + cogging_ff_phase_rad)
+    cogging_ff_poles: float = 0.0  # cogging periods per revolution
+    cogging_ff_phase_rad: float = 0.0
 
     @property
     def step_cycles(self) -> int:
@@ -96,17 +120,46 @@ def load_schedule(path: str | Path | None = None):
     return build(Schedule, table["schedule"], f"{path} [schedule]")
 
 
+@dataclass(frozen=True)
+class Compensation:
+    """controller.toml's [compensation]: the torques deviation 9 cancels, as a calibration measured them (0: off)."""
+
+    friction_n_m: float  # Coulomb friction, cancelled in the direction of each step's move
+    cogging_n_m: float  # cogging amplitude: the motor's torque A sin(poles q + phase) (MuJoCo's dcmotor cogging)
+    cogging_poles: int  # cogging periods per revolution
+    cogging_phase_rad: float
+
+
 def load_controller(
-    path: str | Path | None = None, gains_path: str | Path | None = None, command_limit: float | None = None
+    path: str | Path | None = None, gains_path: str | Path | None = None, command_limit: float | None = None,
+    torque_per_command_n_m: float | None = None,
 ) -> ControllerParams:
     """Controller settings (controller.toml) with the gain table (gains.toml).
 
     `command_limit` overrides the file's (twin.run passes the motor's).
+    `torque_per_command_n_m` (plant.torque_per_command) turns [compensation]'s
+    torques into command units; a file that asks for compensation needs it.
     """
     path = Path(path) if path is not None else default_path("controller")
     gains_path = Path(gains_path) if gains_path is not None else default_path("gains")
     table = dict(read_toml(path))
     table.pop("schedule", None)
+    for key in ("friction_ff", "cogging_ff", "cogging_ff_poles", "cogging_ff_phase_rad"):
+        if key in table:
+            raise InputError(f"{path}: unknown key '{key}' (the feedforward is set in [compensation], in N m)")
+    if "compensation" in table:
+        comp = build(Compensation, table.pop("compensation"), f"{path} [compensation]")
+        for name in ("friction_n_m", "cogging_n_m", "cogging_poles"):
+            if getattr(comp, name) < 0:
+                raise InputError(f"{path} [compensation]: key '{name}' must be >= 0")
+        if comp.friction_n_m or comp.cogging_n_m:
+            if torque_per_command_n_m is None:
+                raise InputError(f"{path} [compensation]: torques need the motor's torque per command "
+                                 "(load_controller(..., torque_per_command_n_m=plant.torque_per_command(motor)))")
+            require_positive(torque_per_command_n_m, "torque_per_command_n_m")
+            table.update(friction_ff=comp.friction_n_m / torque_per_command_n_m,
+                         cogging_ff=comp.cogging_n_m / torque_per_command_n_m,
+                         cogging_ff_poles=float(comp.cogging_poles), cogging_ff_phase_rad=comp.cogging_phase_rad)
     gains = read_toml(gains_path)
     for key in gains:
         if key not in ("speeds_rad_s", "kp_per_rad", "ki_per_rad_s"):
@@ -174,6 +227,7 @@ class SequenceController:
         self.cycles = 0
         self.laps = 0
         self.saturated_cycles = 0
+        self._max_slip = 0
         self.done = False
         self.tkp, self.tki = self._kp[0], self._ki[0]  # initial PI parameters: the lowest speed's
 
@@ -182,6 +236,21 @@ class SequenceController:
         """How far the sequence is behind the clock, in control cycles (>= 0)."""
         # apd counts on past sq_th while a step waits for the error threshold.
         return self.cycles - ((self.laps * self.n + self.cs) * self._sq_th + min(self.apd, self._sq_th))
+
+    @property
+    def max_slip_cycles(self) -> int:
+        """The most the sequence has been behind the clock so far, in control cycles (>= 0)."""
+        return max(self._max_slip, self.slip_cycles)
+
+    def feedforward(self, cp: float) -> float:
+        """Deviation 9: the command for the friction of step cs's move and the cogging at cp (0 when off)."""
+        p, ff = self.p, 0.0
+        if p.friction_ff > 0 and self.cs > self.tps_base:
+            move = self.tps[self.cs - self.tps_base] - self.tps[self.cs - 1 - self.tps_base]
+            ff = p.friction_ff if move > 0 else -p.friction_ff if move < 0 else 0.0
+        if p.cogging_ff > 0:
+            ff -= p.cogging_ff * math.sin(p.cogging_ff_poles * cp + p.cogging_ff_phase_rad)
+        return ff
 
     def slide(self, first: int, window_rad) -> None:
         """Hold table entries [first, first + len(window_rad)) instead (a windowed table).
@@ -216,8 +285,9 @@ class SequenceController:
         """One control cycle on encoder angle cp [rad]; returns the saturated command mc."""
         error = self.tps[self.cs - self.tps_base] - cp
         if error <= self.p.error_threshold_rad and self.apd >= self._sq_th:  # line 17, signed as printed
+            self._max_slip = max(self._max_slip, self.slip_cycles)  # a wait's slip peaks at its last cycle, the one before
             self.cs += 1
-            self.apd = 0
+            self.apd = min(self.apd - self._sq_th, self._sq_th) if self.p.hand_on_waits else 0  # deviation 8
             self.integral = 0.0
         integral = self.integral + error
         if self.apd % self._vel_cycles == 0:  # deviation 2
@@ -225,7 +295,7 @@ class SequenceController:
                 self.rps = (cp - self.prv_cp) / (self._vel_cycles * self._dt)  # deviation 3
             self.prv_cp = cp
             self.update_pi_parameter(cp)
-        mc = self.tkp * error + self.tki * integral
+        mc = self.tkp * error + self.tki * integral + self.feedforward(cp)  # deviation 9
         limit = self.p.command_limit
         if mc > limit or mc < -limit:  # Constrained(mc), deviation 6
             mc = limit if mc > 0 else -limit
@@ -243,5 +313,6 @@ class SequenceController:
                 self.apd = 0
                 self.laps += 1
             else:
+                self._max_slip = max(self._max_slip, self.slip_cycles)
                 self.done = True
         return mc

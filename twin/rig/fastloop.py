@@ -47,7 +47,8 @@ class ControllerParams(ctypes.Structure):
 
     _fields_ = [(n, ctypes.c_double) for n in (
         "control_period_s", "step_period_s", "error_threshold_rad", "velocity_period_s",
-        "velocity_threshold_rad_s", "mu1", "mu2", "command_limit")] + [
+        "velocity_threshold_rad_s", "mu1", "mu2", "command_limit")] + [("hand_on_waits", ctypes.c_bool)] + [
+        (n, ctypes.c_double) for n in ("friction_ff", "cogging_ff", "cogging_ff_poles", "cogging_ff_phase_rad")] + [
         ("gain_points", ctypes.c_uint32),
         ("speeds_rad_s", _GAINS), ("kp_per_rad", _GAINS), ("ki_per_rad_s", _GAINS),
     ]
@@ -65,13 +66,14 @@ class Controller(ctypes.Structure):
     ] + [(n, ctypes.c_double) for n in ("integral", "integral_c", "rps", "prv_cp")] + [
         ("has_prv_cp", ctypes.c_bool),
     ] + [(n, ctypes.c_double) for n in ("error", "mc", "tkp", "tki")] + [
-        (n, ctypes.c_uint32) for n in ("cycles", "laps", "saturated_cycles")] + [("done", ctypes.c_bool)]
+        (n, ctypes.c_uint32) for n in ("cycles", "laps", "saturated_cycles")] + [
+        ("max_slip_cycles", ctypes.c_int32), ("done", ctypes.c_bool)]
 
 
 # The fields twin_controller_layout reports, in its order (then the size).
-_LAYOUT = ("p.control_period_s", "p.gain_points", "p.speeds_rad_s", "p.ki_per_rad_s", "tps", "n", "loop", "tps_base", "dt", "sq_th",
+_LAYOUT = ("p.control_period_s", "p.hand_on_waits", "p.friction_ff", "p.cogging_ff_phase_rad", "p.gain_points", "p.speeds_rad_s", "p.ki_per_rad_s", "tps", "n", "loop", "tps_base", "dt", "sq_th",
            "vel_cycles", "kp", "ki", "cs", "apd", "integral", "integral_c", "rps", "prv_cp", "has_prv_cp", "error",
-           "mc", "tkp", "tki", "cycles", "laps", "saturated_cycles", "done")
+           "mc", "tkp", "tki", "cycles", "laps", "saturated_cycles", "max_slip_cycles", "done")
 
 
 def _offset(cls, dotted: str) -> int:

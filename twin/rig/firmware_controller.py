@@ -83,12 +83,14 @@ class FirmwareController:
         self.n_cycles = self.n * params.step_cycles  # the on-time length of the run
         self._speeds, self._kp, self._ki = (_f32(x) for x in (params.speeds_rad_s, params.kp_per_rad, params.ki_per_rad_s))
         scalars = _f32([params.control_period_s, params.step_period_s, params.error_threshold_rad, params.velocity_period_s,
-                        params.velocity_threshold_rad_s, params.mu1, params.mu2, params.command_limit])
+                        params.velocity_threshold_rad_s, params.mu1, params.mu2, params.command_limit,
+                        params.friction_ff, params.cogging_ff, params.cogging_ff_poles, params.cogging_ff_phase_rad,
+                        float(params.hand_on_waits)])
         self._sc = ctypes.create_string_buffer(lib.sil_size())
         if not lib.sil_init(self._sc, _ptr(scalars), len(self._speeds), _ptr(self._speeds), _ptr(self._kp), _ptr(self._ki),
                             _ptr(self._tps), self.n, int(loop)):
             raise InputError("the firmware's sc_init refused these controller parameters (sc_check_params)")
-        self._state = np.zeros(4, dtype=np.int64)  # cs, done, saturated_cycles, slip: written by each sil_step
+        self._state = np.zeros(5, dtype=np.int64)  # cs, done, saturated_cycles, slip, largest slip: written by each sil_step
         self._state_ptr = self._state.ctypes.data_as(ctypes.POINTER(ctypes.c_int64))
         self._step = lib.sil_step
 
@@ -114,3 +116,7 @@ class FirmwareController:
     @property
     def slip_cycles(self) -> int:
         return int(self._state[3])
+
+    @property
+    def max_slip_cycles(self) -> int:
+        return int(self._state[4])

@@ -44,7 +44,7 @@ class CommandPlayback:
         self.k = 0
         self.cs = -1
         self.done = self.n_cycles == 0
-        self.slip_cycles = 0
+        self.slip_cycles = self.max_slip_cycles = 0
 
     def target(self) -> float:
         return float("nan")
@@ -175,7 +175,7 @@ def run_loop(
         timestep_s=model.opt.timestep,
         finished=controller.done,
         cycles=k,
-        slip_cycles=controller.slip_cycles,
+        slip_cycles=controller.max_slip_cycles,
         saturated_cycles=controller.saturated_cycles,
         wall_s=time.perf_counter() - t0,
     )
@@ -226,8 +226,11 @@ def iter_loop(
     k = 0
     while k < max_cycles and not controller.done:
         k_end = min(max_cycles, k + chunk_cycles)
-        if window is not None:  # cs advances at most once per step_cycles cycles
-            stepper.slide(*window(stepper.current_step(), (k_end - k) // controller.p.step_cycles + 2))
+        if window is not None:
+            # From step cs - 1 (deviation 9 reads the step's move); cs advances at most twice per step_cycles
+            # cycles (deviation 8 hands a wait of at most one step on).
+            cs = stepper.current_step()
+            stepper.slide(*window(max(cs - 1, 0), 2 * ((k_end - k) // controller.p.step_cycles) + 4))
         sens = np.empty((k_end - k, model.nsensordata))
         rec = np.empty(((k_end - k) // trace_every + 1, 7))
         with _mujoco_warnings() as seen:  # per chunk: the generator may be paused between chunks
@@ -386,7 +389,8 @@ class _CompiledStepper:
         cp = fastloop.ControllerParams(
             control_period_s=p.control_period_s, step_period_s=p.step_period_s, error_threshold_rad=p.error_threshold_rad,
             velocity_period_s=p.velocity_period_s, velocity_threshold_rad_s=p.velocity_threshold_rad_s,
-            mu1=p.mu1, mu2=p.mu2, command_limit=p.command_limit, gain_points=len(p.speeds_rad_s))
+            mu1=p.mu1, mu2=p.mu2, command_limit=p.command_limit, hand_on_waits=p.hand_on_waits, friction_ff=p.friction_ff, cogging_ff=p.cogging_ff,
+            cogging_ff_poles=p.cogging_ff_poles, cogging_ff_phase_rad=p.cogging_ff_phase_rad, gain_points=len(p.speeds_rad_s))
         cp.speeds_rad_s[:len(p.speeds_rad_s)] = p.speeds_rad_s
         cp.kp_per_rad[:len(p.kp_per_rad)] = p.kp_per_rad
         cp.ki_per_rad_s[:len(p.ki_per_rad_s)] = p.ki_per_rad_s
@@ -404,6 +408,7 @@ class _CompiledStepper:
             setattr(c, name, getattr(controller, name))
         c.has_prv_cp = controller.prv_cp is not None
         c.prv_cp = controller.prv_cp if controller.prv_cp is not None else 0.0
+        c.max_slip_cycles = controller._max_slip
         c.done = controller.done
 
     @property
@@ -460,3 +465,4 @@ class _CompiledStepper:
             for name in _CONTROLLER_STATE:
                 setattr(controller, name, getattr(c, name))
             controller.prv_cp = c.prv_cp if c.has_prv_cp else None
+            controller._max_slip = c.max_slip_cycles

@@ -270,6 +270,17 @@ def command_limit(motor: MotorParams) -> float:
     return motor.supply_v / motor.driver_gain_v_per_unit
 
 
+def torque_per_command(motor: MotorParams) -> float:
+    """Motor torque per unit of mc with the rotor held [N m]: g K / R (0.184 for the shipped set).
+
+    Converts the torques of controller.toml's [compensation] into the command
+    that cancels them (deviation 9 of twin/rig/controller.py). Held, not
+    turning: at speed the back-EMF takes part of the voltage, which the PI
+    makes up.
+    """
+    return motor.driver_gain_v_per_unit * motor.torque_constant_n_m_a / motor.resistance_ohm
+
+
 def max_accel_rad_s2(motor: MotorParams, rate_rad_s: float) -> float:
     """Largest angular acceleration the motor can give at a speed, at full supply.
 

@@ -123,6 +123,7 @@ class RunData:
     imu: ImuData | None
     groundtruth: GroundTruth | None
     step_period_s: float | None
+    hands_on_waits: bool = False
 
 
 def read_run(run_dir: str | Path) -> RunData:
@@ -183,7 +184,8 @@ def read_run(run_dir: str | Path) -> RunData:
         groundtruth = GroundTruth(time_s=_ns_to_s(stamps_ns, origin_ns), p_RS_R_m=gt[:, 0:3], q_RS_wxyz=gt[:, 3:7], v_RS_R_m_s=gt[:, 7:10])
 
     return RunData(path=path, meta=meta, axis=axis, source=str(meta.get("source") or "unknown"), time_origin_s=origin_s,
-                   trace=trace, imu=imu, groundtruth=groundtruth, step_period_s=_step_period_s(path, meta))
+                   trace=trace, imu=imu, groundtruth=groundtruth, step_period_s=_step_period_s(path, meta),
+                   hands_on_waits=((meta.get("params") or {}).get("controller") or {}).get("hand_on_waits") is True)
 
 
 def check_same_axis(runs: list[RunData]) -> None:
@@ -230,15 +232,18 @@ def profile_start_s(time_s: np.ndarray, step_index: np.ndarray) -> float:
     return float(time_s[has_step[0]] if len(has_step) else time_s[0])
 
 
-def slip_s(time_s: np.ndarray, step_index: np.ndarray, step_period_s: float) -> np.ndarray:
+def slip_s(time_s: np.ndarray, step_index: np.ndarray, step_period_s: float, hands_on_waits: bool = False) -> np.ndarray:
     """How far the step sequence is behind the clock, at each trace row.
 
-    A step starts when its predecessor has both run its period and met the
-    error threshold (Algorithm 1), so its start can only be late. At a row
-    in step k that started at t_k: slip = t - k P - min(t - t_k, P), i.e. the
-    start's lateness, growing further while the step waits past its period.
-    It mirrors ``SequenceController.slip_cycles``; t_k is the first row of
-    step k, so the resolution is one trace period.
+    A step starts when its predecessor has both run its time and met the
+    error threshold (Algorithm 1). With hands_on_waits (the controller's
+    deviation 8) it starts with the time its predecessor overran already
+    spent, up to one period: c_k = min(t_k - t_(k-1) + c_(k-1) - P, P),
+    c_0 = 0; without, c_k = 0. At a row in step k that started at t_k:
+    slip = t - k P - min(t - t_k + c_k, P), growing while a step waits past
+    its time (and shrinking, with hands_on_waits, when the next one is
+    shortened). It mirrors ``SequenceController.slip_cycles``; t_k is the
+    first row of step k, so the resolution is one trace period.
 
     Parameters
     ----------
@@ -249,6 +254,9 @@ def slip_s(time_s: np.ndarray, step_index: np.ndarray, step_period_s: float) -> 
         lap of a looping profile and is unwrapped.
     step_period_s : float
         The table step P (10 ms).
+    hands_on_waits : bool
+        The run's controller handed its waits on (meta.json's controller
+        parameter hand_on_waits; RunData.hands_on_waits).
 
     Returns
     -------
@@ -265,8 +273,12 @@ def slip_s(time_s: np.ndarray, step_index: np.ndarray, step_period_s: float) -> 
     k = k + laps * (np.max(k) + 1)
     t = time_s[ok]
     first = np.concatenate([[True], np.diff(k) != 0])
-    step_start_s = t[first][np.cumsum(first) - 1]
-    out[ok] = t - k * step_period_s - np.minimum(t - step_start_s, step_period_s)
+    starts = t[first]
+    carry = np.zeros(len(starts))  # deviation 8's hand-on, step by step (a wait's overrun, at most one period)
+    for i in range(1, len(starts) if hands_on_waits else 0):
+        carry[i] = min(max(starts[i] - starts[i - 1] + carry[i - 1] - step_period_s, 0.0), step_period_s)
+    which = np.cumsum(first) - 1
+    out[ok] = t - k * step_period_s - np.minimum(t - starts[which] + carry[which], step_period_s)
     # Whole nanoseconds: the subtraction of near-equal times leaves 1e-15 s of
     # rounding that a plot would autoscale into a staircase.
     return np.round(out, 9)

@@ -205,7 +205,7 @@ def drive(model, driver, encoder, motor, trace_every: int, initial_angle_rad: fl
         k = chunk.first_cycle + len(sens)
         if progress is not None and k % 20000 == 0:
             progress(k, driver.n_cycles if open_loop else driver.n * driver.p.step_cycles)
-    summary = Summary(bool(driver.done), k, driver.slip_cycles, driver.saturated_cycles, time.perf_counter() - t0)
+    summary = Summary(bool(driver.done), k, driver.max_slip_cycles, driver.saturated_cycles, time.perf_counter() - t0)
     imu_meta = None
     if imu_params is not None:
         imu_meta = {"ideal": ideal, "samples": n_samples, "T_BS": frame["T_BS"], "drawn_errors": imu_model.drawn_errors(),

@@ -68,7 +68,8 @@ def load_params(motor: Path_ = None, mount: Path_ = None, encoder: Path_ = None,
     motor_params = plant.load_motor(motor)
     mount_params = plant.load_mount(mount)
     encoder_params = load_encoder(encoder)
-    controller_params = load_controller(controller, gains, command_limit=plant.command_limit(motor_params))
+    controller_params = load_controller(controller, gains, command_limit=plant.command_limit(motor_params),
+                                        torque_per_command_n_m=plant.torque_per_command(motor_params))
     sea_params = {}
     if sea:
         ships = {axis: ship.load_ship(axis, ship_path) for axis in axes}

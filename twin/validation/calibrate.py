@@ -252,7 +252,8 @@ def simulate_trace(axis: str, profile_name: str, duration_s: float, seed: int, m
     from twin.sea.profile import build_profile
 
     prof = build_profile(profile_name, axis, duration_s, seed)
-    controller = load_controller(None, None, command_limit=plant.command_limit(motor))
+    controller = load_controller(None, None, command_limit=plant.command_limit(motor),
+                                 torque_per_command_n_m=plant.torque_per_command(motor))
     if profile_name == "chirp":  # open loop, as twin.run plays it
         t = np.arange(int(round(prof.duration_s * CONTROL_RATE_HZ))) / CONTROL_RATE_HZ
         driver = loop.CommandPlayback(chirp_command(t, duration_s=prof.duration_s), controller.command_limit)

@@ -97,17 +97,29 @@ def disturbed(motor: plant.MotorParams, encoder: EncoderParams, d: Disturbance) 
     return motor, encoder
 
 
+def compensated(controller: ControllerParams, motor: plant.MotorParams, d: Disturbance, fraction: float) -> ControllerParams:
+    """The controller told of `fraction` of d's friction and cogging (deviation 9), as a calibration would measure
+    them: 1 exactly, 0.8 a calibration 20 % low."""
+    per = plant.torque_per_command(motor)
+    return dataclasses.replace(controller, friction_ff=fraction * d.friction_n_m / per, cogging_ff=fraction * d.cogging_n_m / per,
+                               cogging_ff_poles=float(motor.cogging_poles), cogging_ff_phase_rad=d.cogging_phase_rad)
+
+
 def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
                 encoder: EncoderParams | None = None, controller: ControllerParams | None = None,
-                encoder_seed: int | None = None) -> tuple[loop.Trace, np.ndarray]:
+                encoder_seed: int | None = None, compensate: float | None = None) -> tuple[loop.Trace, np.ndarray]:
     """One closed-loop run of case under d: the loop's trace and the reference at every control cycle.
 
     encoder_seed: the run seed whose encoder stream to use (default case.seed, as twin.run does).
+    compensate: the fraction of d's friction and cogging the controller's feedforward cancels (None: the
+    controller as given).
     """
     from twin.sea.profile import build_profile
 
     motor, enc_params = disturbed(motor or plant.load_motor(), encoder or load_encoder(), d)
     controller = controller or load_controller(command_limit=plant.command_limit(motor))
+    if compensate is not None:
+        controller = compensated(controller, motor, d, compensate)
     prof = build_profile(_profile_name(case.wave), case.axis, None, case.seed)
     model = plant.build_model(case.axis, motor, mount or plant.load_mount())
     # The encoder's stream of twin.run for this seed (twin/run.py spawns the same two).
@@ -118,9 +130,11 @@ def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = No
 
 
 def track(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
-          encoder: EncoderParams | None = None, controller: ControllerParams | None = None) -> dict:
-    """One closed-loop run of case under d: Table III metrics, slip, whether it finished, and the settled holds' error."""
-    trace, reference = closed_loop(case, d, motor, mount, encoder, controller)
+          encoder: EncoderParams | None = None, controller: ControllerParams | None = None,
+          compensate: float | None = None) -> dict:
+    """One closed-loop run of case under d: Table III metrics, the largest slip, whether it finished, and the
+    settled holds' error."""
+    trace, reference = closed_loop(case, d, motor, mount, encoder, controller, compensate=compensate)
     error = trace.sensor("rotor_angle")[:, 0] - reference
     m = metrics.tracking(error)
     return {**m, "slip_s": trace.slip_cycles / CONTROL_RATE_HZ, "finished": bool(trace.finished),
@@ -148,7 +162,7 @@ def study(cases: list[Case], disturbances: list[Disturbance], workers: int = 1,
           progress: Callable[[int, int], None] | None = None, **params) -> list[dict]:
     """Every case under every disturbance: one record each (the case, the disturbance, the metrics), in grid order.
 
-    params: motor, mount, encoder, controller (the base the disturbances are added to).
+    params: motor, mount, encoder, controller (the base the disturbances are added to), compensate (track's).
     """
     jobs = [(c, d, params) for d in disturbances for c in cases]
     rows = []
