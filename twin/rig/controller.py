@@ -228,6 +228,7 @@ class SequenceController:
         self.laps = 0
         self.saturated_cycles = 0
         self._max_slip = 0
+        self._ff_on = params.friction_ff > 0 or params.cogging_ff > 0  # deviation 9 (its call, skipped in the loop when off)
         self.done = False
         self.tkp, self.tki = self._kp[0], self._ki[0]  # initial PI parameters: the lowest speed's
 
@@ -295,7 +296,8 @@ class SequenceController:
                 self.rps = (cp - self.prv_cp) / (self._vel_cycles * self._dt)  # deviation 3
             self.prv_cp = cp
             self.update_pi_parameter(cp)
-        mc = self.tkp * error + self.tki * integral + self.feedforward(cp)  # deviation 9
+        # Deviation 9; + 0.0 when off, as the C controller adds its zero (a -0.0 command becomes +0.0 in both).
+        mc = self.tkp * error + self.tki * integral + (self.feedforward(cp) if self._ff_on else 0.0)
         limit = self.p.command_limit
         if mc > limit or mc < -limit:  # Constrained(mc), deviation 6
             mc = limit if mc > 0 else -limit
