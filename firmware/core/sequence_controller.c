@@ -334,8 +334,7 @@ sc_real sc_step(SequenceController *sc, sc_real cp)
             sc->apd = 0;
             sc->laps += 1u;
         } else {
-            if (sc_slip_cycles(sc) > sc->max_slip_cycles)
-                sc->max_slip_cycles = sc_slip_cycles(sc);
+            sc->max_slip_cycles = sc_max_slip_cycles(sc);
             sc->done = true;
         }
     }

@@ -130,6 +130,13 @@ class Compensation:
     cogging_phase_rad: float
 
 
+def feedforward_terms(friction_n_m: float, cogging_n_m: float, cogging_poles: float, cogging_phase_rad: float,
+                      torque_per_command_n_m: float) -> dict[str, float]:
+    """Deviation 9's ControllerParams fields for torques in N m (command units: N m / the motor's torque per command)."""
+    return {"friction_ff": friction_n_m / torque_per_command_n_m, "cogging_ff": cogging_n_m / torque_per_command_n_m,
+            "cogging_ff_poles": float(cogging_poles), "cogging_ff_phase_rad": cogging_phase_rad}
+
+
 def load_controller(
     path: str | Path | None = None, gains_path: str | Path | None = None, command_limit: float | None = None,
     torque_per_command_n_m: float | None = None,
@@ -157,9 +164,8 @@ def load_controller(
                 raise InputError(f"{path} [compensation]: torques need the motor's torque per command "
                                  "(load_controller(..., torque_per_command_n_m=plant.torque_per_command(motor)))")
             require_positive(torque_per_command_n_m, "torque_per_command_n_m")
-            table.update(friction_ff=comp.friction_n_m / torque_per_command_n_m,
-                         cogging_ff=comp.cogging_n_m / torque_per_command_n_m,
-                         cogging_ff_poles=float(comp.cogging_poles), cogging_ff_phase_rad=comp.cogging_phase_rad)
+            table.update(feedforward_terms(comp.friction_n_m, comp.cogging_n_m, comp.cogging_poles, comp.cogging_phase_rad,
+                                           torque_per_command_n_m))
     gains = read_toml(gains_path)
     for key in gains:
         if key not in ("speeds_rad_s", "kp_per_rad", "ki_per_rad_s"):
@@ -315,6 +321,6 @@ class SequenceController:
                 self.apd = 0
                 self.laps += 1
             else:
-                self._max_slip = max(self._max_slip, self.slip_cycles)
+                self._max_slip = self.max_slip_cycles
                 self.done = True
         return mc

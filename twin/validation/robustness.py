@@ -22,7 +22,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from twin.rig import loop, metrics, plant
-from twin.rig.controller import CONTROL_RATE_HZ, ControllerParams, SequenceController, load_controller
+from twin.rig.controller import CONTROL_RATE_HZ, ControllerParams, SequenceController, feedforward_terms, load_controller
 from twin.rig.encoder import Encoder, EncoderParams, load_encoder
 
 # The paper's bound (section VI, Table III: "MAXE ... less than 0.012 radians in all motion profiles").
@@ -100,9 +100,9 @@ def disturbed(motor: plant.MotorParams, encoder: EncoderParams, d: Disturbance) 
 def compensated(controller: ControllerParams, motor: plant.MotorParams, d: Disturbance, fraction: float) -> ControllerParams:
     """The controller told of `fraction` of d's friction and cogging (deviation 9), as a calibration would measure
     them: 1 exactly, 0.8 a calibration 20 % low."""
-    per = plant.torque_per_command(motor)
-    return dataclasses.replace(controller, friction_ff=fraction * d.friction_n_m / per, cogging_ff=fraction * d.cogging_n_m / per,
-                               cogging_ff_poles=float(motor.cogging_poles), cogging_ff_phase_rad=d.cogging_phase_rad)
+    return dataclasses.replace(controller, **feedforward_terms(fraction * d.friction_n_m, fraction * d.cogging_n_m,
+                                                              motor.cogging_poles, d.cogging_phase_rad,
+                                                              plant.torque_per_command(motor)))
 
 
 def closed_loop(case: Case, d: Disturbance, motor: plant.MotorParams | None = None, mount: plant.MountParams | None = None,
