@@ -418,3 +418,20 @@ def test_a_cached_library_is_loaded_only_if_it_is_the_users_and_unchanged(tmp_pa
     cache.chmod(0o777)  # a folder others can write: nothing is loaded from it
     with pytest.raises(fastloop.FastLoopUnavailable, match="not yours alone"):
         fastloop.build()
+
+
+def test_no_compiler_for_the_firmware_says_what_runs_without_one(tmp_path):
+    """Issue 27: --controller firmware has no Python fallback, so its message names --controller reference
+    (not --python-loop, which the twin's own loop takes); the default loop falls back and says so."""
+    env = {**os.environ, "PATH": str(Path(sys.executable).parent), "TWIN_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("CC", None)
+    res = subprocess.run([sys.executable, "-m", "twin.run", "--controller", "firmware", "--duration", "0.2", "--out", "r"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and not (tmp_path / "r").exists()
+    assert res.stderr == ("twin.run: error: --controller firmware: no C compiler (cc, gcc or clang, or $CC) to build "
+                          "_firmware_sil.c: install one (e.g. apt-get install gcc) (--controller reference runs the "
+                          "Python port, with no compiler)\n")
+    res = subprocess.run([sys.executable, "-m", "twin.run", "--duration", "0.2", "--out", "r"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and "build _fastloop.c: install one (e.g. apt-get install gcc); running the Python loop" \
+        in res.stderr

@@ -12,9 +12,11 @@ import pytest
 from twin import console
 
 REPO = Path(__file__).resolve().parent.parent
-# The command modules: twin/*.py with a main, the foundation (errors, params, cli, csvread) and this module aside.
+# The command modules: twin/*.py with a main, the foundation (errors, params, cli, csvread, shipped, install_check,
+# extras) and this module aside.
 COMMANDS = sorted(p.stem for p in (REPO / "twin").glob("*.py")
-                  if p.stem not in ("__init__", "errors", "params", "cli", "csvread", "console"))
+                  if p.stem not in ("__init__", "errors", "params", "cli", "csvread", "console", "shipped",
+                                    "install_check", "extras"))
 
 
 def test_every_command_has_a_console_script():
@@ -39,7 +41,16 @@ def test_script_is_the_module(name, tmp_path):
     module = "twin." + name.removeprefix("twin-").replace("-", "_")
     script = subprocess.run([_script(name), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     as_module = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    assert script.returncode == as_module.returncode == 0 and script.stdout == as_module.stdout
+    assert script.returncode == as_module.returncode == 0
+    # The same help, each naming the command as it was typed.
+    assert script.stdout.startswith(f"usage: {name} ") and as_module.stdout.startswith(f"usage: {module} ")
+    assert script.stdout.replace(name, module) == as_module.stdout
+
+
+def test_python_m_errors_name_the_module(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "twin.run", "--seed", "-1"], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert res.returncode == 2 and res.stderr.startswith("twin.run: error:") and len(res.stderr.splitlines()) == 1
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path):

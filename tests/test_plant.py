@@ -15,7 +15,8 @@ import pytest
 
 from twin.rig import plant
 from twin.errors import InputError
-from twin.params import ASSETS_DIR, default_path
+from twin.params import default_path
+from twin.shipped import shipped_assets_dir
 
 DT_S = 1e-4
 GRAVITY_M_S2 = 9.81
@@ -92,7 +93,7 @@ def state_at(model, angle_rad=0.0, rate_rad_s=0.0, current_a=0.0, volts=0.0):
 
 
 def scene_files():
-    return sorted(ASSETS_DIR.rglob("scene*.xml"))
+    return sorted(shipped_assets_dir().rglob("scene*.xml"))
 
 
 def test_there_is_a_scene_per_orientation():
@@ -451,11 +452,3 @@ def test_open_loop_trace_follows_the_trace_csv_convention(motor):
     assert trace.rate_rad_s[0] == 0.0 and trace.angle_rad[0] == 0.0  # state before the first command
     np.testing.assert_allclose(trace.rate_rad_s, 0.5 * eq16_step(trace.time_s + DT_S / 2), atol=5e-3)
 
-
-def test_an_install_without_the_assets_says_how_to_install(tmp_path, monkeypatch):
-    """A wheel (pip install . without -e) has no assets/: the first parameter file read says what to do, in one line."""
-    from twin import params
-
-    monkeypatch.setattr(params, "PARAMS_DIR", tmp_path / "site-packages" / "assets" / "params")
-    with pytest.raises(InputError, match=r"not installed: twin runs from a clone .*pip install -e"):
-        plant.load_motor(params.default_path("motor"))

@@ -366,7 +366,7 @@ def test_bad_input_one_line_exit_2(tmp_path, monkeypatch, capsys, args, message)
 def test_bad_input_from_the_command_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "twin.upload", "--port", "/nonexistent/tty", "--profile",
                         "regular"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and r.stderr.strip() == "upload.py: error: cannot open port /nonexistent/tty: " \
+    assert r.returncode == 2 and r.stderr.strip() == "twin.upload: error: cannot open port /nonexistent/tty: " \
         "[Errno 2] could not open port /nonexistent/tty: [Errno 2] No such file or directory: '/nonexistent/tty'"
 
 

@@ -178,8 +178,9 @@ def fit_csv(fits: list[allan.NoiseFit], gm: list[tuple[float, float]]) -> str:
 
 
 def _agg():
-    import matplotlib
+    from twin import extras
 
+    matplotlib = extras.require("matplotlib", "drawing the Allan deviation")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -339,7 +340,7 @@ def bandwidth_figure(path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog="python -m twin.allan", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("run", nargs="?", help="run folder (or its mav0/imu0/data.csv)")
     parser.add_argument("--out", default=None, help="output folder (default RUN/allan)")
     parser.add_argument("--params", default=None, help="IMU parameter file whose other values the fitted file keeps "

@@ -33,7 +33,6 @@ used is in its docstring).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import shlex
 import sys
@@ -46,17 +45,12 @@ from twin.sensor import groundtruth, imu_calibration, imu_config
 from twin.runfolder import csvio, rundata
 from twin.validation import calibrate
 from twin.params import default_path
-from twin.cli import atomic_dir, check_out, run_main
+from twin.cli import Parser, atomic_dir, check_out, run_main
 from twin.errors import InputError
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise InputError(f"{message} (see --help)")
-
-
 def parse_args(argv):
-    p = _Parser(prog="python -m twin.calibrate", description=__doc__.splitlines()[0])
+    p = Parser(description=__doc__.splitlines()[0])
     p.add_argument("--chirp", "--sweep", dest="chirp", default=None,
                    help="identification run folder: the open-loop chirp, or the closed-loop sweep the rig can play "
                         "(--profile sweep); motor constant, inductance, driver gain")

@@ -31,9 +31,7 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: list[str] | N
     try:
         return int(main(argv) or 0)
     except InputError as e:
-        script = Path(sys.argv[0]) if sys.argv and sys.argv[0] else Path("twin")
-        prog = f"twin.{script.parent.name}" if script.name == "__main__.py" else script.name  # python -m twin.filters
-        print(f"{prog}: error: {e}", file=sys.stderr)
+        print(f"{prog_name()}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted; nothing was written", file=sys.stderr)
@@ -42,8 +40,23 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: list[str] | N
         release_claims()  # a command that stopped early holds no output's lock
 
 
+def prog_name() -> str:
+    """The command as the user typed it: ``twin-run`` (a console script), ``twin.run`` (python -m), else the script's name."""
+    script = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    if script.startswith("twin-"):
+        return script
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None and spec.name:  # python -m twin.run, python -m twin.filters (its __main__.py)
+        return spec.name.removesuffix(".__main__")
+    return script or "twin"
+
+
 class Parser(argparse.ArgumentParser):
     """argparse whose usage errors are one InputError line (exit 2 through run_main) like every other bad input."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("prog", prog_name())  # "usage: twin.run ...", not "usage: run.py ..."
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         raise InputError(f"{message} (see --help)")

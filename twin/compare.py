@@ -45,7 +45,7 @@ COMPARE_MARKER = "metrics.json"  # what makes a folder a comparison this command
 
 
 def parse_args(argv):
-    p = Parser(prog="python -m twin.compare", description=__doc__.splitlines()[0])
+    p = Parser(description=__doc__.splitlines()[0])
     p.add_argument("run_a", metavar="HW_RUN", help="the run judged (hardware, or any run folder)")
     p.add_argument("run_b", metavar="TWIN_RUN", help="the reference run (twin, or any run folder)")
     p.add_argument("--out", default=None, help="output folder (default runs/compare_A_vs_B)")

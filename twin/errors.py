@@ -1,4 +1,4 @@
-"""The one exception type that means "the user gave bad input"."""
+"""The exception types a command turns into one line: bad input, and an installation that cannot work."""
 
 
 class InputError(ValueError):
@@ -11,3 +11,11 @@ class InputError(ValueError):
 
 class SimulationDiverged(InputError):
     """MuJoCo found the plant unstable (NaN, Inf or a huge acceleration): the parameters give no physical run."""
+
+
+class BrokenInstall(ImportError):
+    """The Python environment cannot run twin (a MuJoCo of another major version unpacked over mujoco-core, ...).
+
+    Raised when twin is imported (twin/install_check.py), with the one line
+    that names the versions found and the command that repairs them.
+    """

@@ -18,21 +18,13 @@ import sys
 from pathlib import Path
 
 from twin.validation import identify
-from twin.cli import atomic_file, run_main, seed as seed_arg
+from twin.cli import Parser, atomic_file, run_main, seed as seed_arg
 from twin.errors import InputError
 from twin.runfolder import csvio
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (InputError) like every other bad input."""
-
-    def error(self, message: str):
-        raise InputError(f"{message} (see --help)")
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = _Parser(
-        prog="python -m twin.identify",
+    p = Parser(
         description="Fit G(s) = b0/(s^2 + a1 s + a0), motor command mc -> joint velocity, to an "
                     "open-loop sweep by a time-domain output-error fit, and compare it with the "
                     "paper's eq. (16).")

@@ -50,7 +50,7 @@ def _trace(folder: Path) -> dict[str, np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m twin.paper", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for the figures, tables and runs")
     parser.add_argument("--runs", type=int, default=50, help="ensemble size per profile (paper: 50)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)

@@ -1,4 +1,4 @@
-"""Parameter files: TOML under assets/params/ loaded into frozen dataclasses.
+"""Parameter files: TOML under assets/params/ (twin/shipped.py finds them) loaded into frozen dataclasses.
 
 One file per parameter set is the single source of truth (docs/design.md,
 Parameters). Each dataclass field name carries its unit; every value in the
@@ -14,11 +14,8 @@ import tomllib
 from pathlib import Path
 from typing import Any, TypeVar
 
+from twin import shipped
 from twin.errors import InputError
-
-REPO_DIR = Path(__file__).resolve().parent.parent
-ASSETS_DIR = REPO_DIR / "assets"
-PARAMS_DIR = ASSETS_DIR / "params"
 
 T = TypeVar("T")
 
@@ -30,10 +27,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         with path.open("rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
-        if not PARAMS_DIR.is_dir() and path.parent == PARAMS_DIR:
-            # A wheel (pip install . without -e) carries the package, not the repository's assets/.
-            raise InputError(f"{path}: the shipped parameter files are not installed: twin runs from a clone of its "
-                             "repository, installed with `pip install -e .` (README)") from None
         raise InputError(f"{path}: no such parameter file") from None
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
@@ -53,8 +46,8 @@ def set_keys(text: str, values: dict[str, str], where: str) -> str:
 
 
 def default_path(name: str) -> Path:
-    """Path of a parameter file shipped in assets/params/, e.g. 'ship'."""
-    return PARAMS_DIR / f"{name}.toml"
+    """The parameter file NAME.toml (e.g. 'ship'): TWIN_RIG_DIR's params/ if it holds one, else the shipped one."""
+    return shipped.asset(f"params/{name}.toml")
 
 
 def build(cls: type[T], table: dict[str, Any], where: str) -> T:

@@ -79,7 +79,7 @@ def bandwidth_runs() -> list[dict]:
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog="python -m twin.plot_imu", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="*", help="run folders with mav0/imu0/data.csv")
     parser.add_argument("--out", help="PNG for the Fig. 12-like figure of the runs")
     parser.add_argument("--bandwidth", help="PNG for the bandwidth-setting figure (runs the twin)")

@@ -16,7 +16,7 @@ from twin.runfolder.runs import read_meta
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog="python -m twin.plot_tracking", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="run folders (twin or hardware)")
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--title", default="Tracking of the motion profile")

@@ -76,7 +76,6 @@ def _write(out: Path, meta_out: Path, profile_or_source) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(
-        prog="python -m twin.profile",
         description="Write the 10 ms motion profile (lookup table) of the paper's ship model.",
     )
     parser.add_argument("--wave", default="regular", help="regular (eq. 14) or irregular (eq. 15); default regular")

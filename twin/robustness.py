@@ -39,7 +39,7 @@ OWN_FILES = ("results.csv", "README.md", "robustness.png")
 
 
 def parse_args(argv):
-    p = Parser(prog="python -m twin.robustness", description=__doc__.splitlines()[0])
+    p = Parser(description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="folder for results.csv, README.md and robustness.png")
     p.add_argument("--quick", action="store_true", help="the grid's corners only")
     p.add_argument("--friction-mnm", type=float, nargs="+", help="Coulomb friction levels [mN m]")

@@ -22,7 +22,7 @@ from twin.sim.runner import RunOptions, RunResult, execute
 
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.run", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="regular", help="regular, irregular, static, chirp (open-loop command sweep), sweep (closed-loop angle sweep) or a CSV with time_s,angle_rad (default regular)")
     parser.add_argument("--axis", default="pitch", help="pitch (IMU y on the motor axis) or roll (IMU x on it); default pitch")
     parser.add_argument("--duration", type=float, default=None, help="seconds (default 20; a CSV profile's own length)")

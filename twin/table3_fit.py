@@ -28,7 +28,7 @@ OWN_FILES = ("README.md", "table3_fit.json")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = Parser(prog="python -m twin.table3_fit", description=__doc__.splitlines()[0])
+    p = Parser(description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="folder for README.md and table3_fit.json")
     p.add_argument("--friction-mnm", type=float, nargs="+", default=list(np.arange(0.0, 3.01, 0.25)),
                    help="candidate Coulomb frictions [mN m] (default 0 to 3 in 0.25 steps)")

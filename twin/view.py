@@ -213,7 +213,7 @@ def _helper_main() -> int:
 
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.view", description=__doc__.splitlines()[0],
+    parser = Parser(description=__doc__.splitlines()[0],
                                      epilog="With none of --rrd, --spawn, --serve the native viewer is opened (--spawn).")
     parser.add_argument("runs", nargs="+", metavar="RUN", help="one or two run folders (twin or hardware)")
     parser.add_argument("--labels", nargs="+", default=None, help="entity names of the runs (default: their sources, e.g. hardware twin)")

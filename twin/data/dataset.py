@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from twin import extras
 from twin.cli import Parser, atomic_file, release_claims
 from twin.errors import InputError
 from twin.params import default_path, read_toml
@@ -371,10 +372,7 @@ def connect_ray(address: str | None):
     Called before anything is written, so a cluster this client cannot join
     leaves no trace of the dataset.
     """
-    try:
-        import ray
-    except ImportError:
-        raise InputError("--executor ray needs Ray: pip install -e '.[ray]'") from None
+    ray = extras.require("ray", "--executor ray")
     from ray.exceptions import AuthenticationError
 
     # Ray's C++ client logs a warning line per refused RPC; the refusal is said once, below.
@@ -485,7 +483,7 @@ def _remove_if_empty(root: Path, keep_root: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m twin.dataset", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, required=True, help="number of runs")
     parser.add_argument("--out", required=True, help="dataset folder")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core)")

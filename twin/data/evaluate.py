@@ -129,7 +129,7 @@ def dataset_runs(root: Path, split: str) -> list[tuple[Path, str, Path | None]]:
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog="python -m twin.filters", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     ev = sub.add_parser("evaluate", help="RMS and max error of each baseline over a dataset's split or a run")
     ev.add_argument("dir", help="dataset folder (manifest.json) or run folder")

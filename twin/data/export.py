@@ -187,7 +187,7 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progres
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m twin.export", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("run", help="a run folder (python -m twin.run, a capture or an imported log)")
     parser.add_argument("--to", required=True, help="mcap (ROS 2 messages) or mat (MATLAB v5 struct)")
     parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); never replaced")

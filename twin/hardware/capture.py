@@ -177,8 +177,7 @@ def build_run(stats: LinkStats, header: dict, records: list, tail_bytes: int, cu
         "faults": stats.faults,
         "faults_listed_max": MAX_FAULT_EVENTS,
         "imu": {"params": dataclasses.asdict(params) if imu_log is not None else None},
-        "versions": runs.versions(),
-        "git_revision": runs.git_revision(),
+        **runs.provenance(),
     }
     label = synthetic_label(info, header.get("label_synthetic"))
     if label is not None:
@@ -233,7 +232,7 @@ def convert(raw_path: str | Path, out: str | Path, duration_s: float | None = No
 # ---- command line -------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.capture", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--port", default=None, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
     parser.add_argument("--out", required=True, help="run folder to write")
     parser.add_argument("--duration", type=float, default=None, help="device seconds of telemetry to keep (default: until the run ends)")

@@ -217,7 +217,7 @@ def _plain_sources(log) -> list[str]:
 # ---- command line -------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.import_log", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("log", help="the log: a .csv (header line) or a MATLAB .mat file")
     parser.add_argument("--out", default=None, help="run folder to write")
     parser.add_argument("--map", action="append", default=[], metavar="TARGET=SOURCE", help="which log column holds a target (repeatable)")
@@ -306,8 +306,7 @@ def main(argv: list[str] | None = None) -> int:
         "trace_rate_hz": round(1.0 / float(np.median(steps)), 6),
         "time_span_s": [float(t[0]), float(t[-1])],
         "imu": {"samples": 0 if imu_log is None else len(imu_log.si), "counts": imu_log is not None and imu_log.raw is not None},
-        "versions": runs.versions(),
-        "git_revision": runs.git_revision(),
+        **runs.provenance(),
     }
     trace = {k: v for k, v in cols.items() if k in TRACE_COLUMNS}
     hwrun.write_hardware_run(a.out, meta, trace, prof_columns, imu_log=imu_log)

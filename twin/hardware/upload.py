@@ -35,7 +35,7 @@ EXIT_DEVICE = 1
 
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.upload", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--port", required=True, help="device path (/dev/ttyACM0, a pty) or pyserial URL")
     parser.add_argument("--profile", required=True, help="regular, irregular, static, sweep (motor identification) or a CSV with time_s,angle_rad")
     parser.add_argument("--axis", default="pitch", help="pitch or roll, for a named profile (default pitch)")

@@ -444,7 +444,7 @@ class VirtualDevice:
 # ---- command line ---------------------------------------------------------------------------------
 
 def parse_args(argv):
-    parser = Parser(prog="python -m twin.virtual_device", description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--axis", default="pitch", help="pitch or roll (the IMU's mounting); default pitch")
     parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
     parser.add_argument("--speed", type=float, default=1.0, help="device seconds per wall second (default 1: real time)")

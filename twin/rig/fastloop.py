@@ -23,10 +23,9 @@ from pathlib import Path
 
 import mujoco
 
+from twin import shipped
+
 SOURCE = Path(__file__).with_name("_fastloop.c")
-# The controller the loop includes: the firmware's own (the repository's firmware/core).
-FIRMWARE_CORE = Path(__file__).resolve().parents[2] / "firmware" / "core"
-CONTROLLER_SOURCES = tuple(FIRMWARE_CORE / n for n in ("sequence_controller.c", "sequence_controller.h"))
 # -ffp-contract=off: no fused multiply-add, so each operation rounds as Python's does.
 # -Wl,-Bsymbolic: a library's calls to its own functions stay inside it (the loop's double sc_step
 # and the software-in-the-loop's float one have the same names).
@@ -35,6 +34,12 @@ CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared", "-Wl
 
 class FastLoopUnavailable(RuntimeError):
     """The compiled loop cannot be built or loaded (no C compiler, or it failed)."""
+
+
+def controller_sources() -> tuple[Path, Path]:
+    """The controller the loop includes: the firmware's own, firmware/core/sequence_controller.{c,h} (twin/shipped.py)."""
+    core = shipped.firmware_core_dir()
+    return core / "sequence_controller.c", core / "sequence_controller.h"
 
 
 # The twin's build of firmware/core/sequence_controller.c (SC_DOUBLE, _fastloop.c's defines).
@@ -134,14 +139,12 @@ def _cache_dir() -> Path:
     return Path(base) / "twin"
 
 
-def _compiler() -> str:
+def _compiler(source: Path = SOURCE) -> str:
     for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
         if cc and shutil.which(cc.split()[0]):
             return cc
-    raise FastLoopUnavailable(
-        "twin's fast loop needs a C compiler (cc, gcc or clang, or $CC) to build twin/rig/_fastloop.c; "
-        "install one, or use the pure-Python loop (run_loop(fast=False), python -m twin.run --python-loop)"
-    )
+    # What else the user may do depends on the caller (the loop falls back to Python; the firmware has no fallback).
+    raise FastLoopUnavailable(f"no C compiler (cc, gcc or clang, or $CC) to build {source.name}: install one (e.g. apt-get install gcc)")
 
 
 def build(source: Path = SOURCE, include_dirs: tuple[Path, ...] | None = None, depends: tuple[Path, ...] | None = None) -> Path:
@@ -152,9 +155,9 @@ def build(source: Path = SOURCE, include_dirs: tuple[Path, ...] | None = None, d
     loop's default: firmware/core and its controller.
     """
     if include_dirs is None:
-        include_dirs = (FIRMWARE_CORE,) if source == SOURCE else ()
+        include_dirs = (shipped.firmware_core_dir(),) if source == SOURCE else ()
     if depends is None:
-        depends = CONTROLLER_SOURCES if source == SOURCE else ()
+        depends = controller_sources() if source == SOURCE else ()
     try:
         return _build(source, include_dirs, depends)
     except OSError as exc:  # no source installed, an unwritable cache folder, ...
@@ -189,7 +192,7 @@ def _trusted(out: Path, tag: str) -> bool:
 
 def _build(source: Path, include_dirs: tuple[Path, ...] = (), depends: tuple[Path, ...] = ()) -> Path:
     src = source.read_bytes() + b"".join(p.read_bytes() for p in depends)
-    cc = _compiler()
+    cc = _compiler(source)
     includes = [f"-I{d}" for d in include_dirs]
     tag = hashlib.sha256(src + " ".join([cc] + CFLAGS + includes).encode()).hexdigest()[:16]
     out = _cache_dir() / f"{source.stem}-{tag}.so"
@@ -248,9 +251,9 @@ def load():
     """(the loaded library, the address of mj_step): built and opened once per process."""
     global _lib, _mj_step_addr, _user_error_addr
     if _lib is None:
-        if not all(p.is_file() for p in CONTROLLER_SOURCES):
-            raise FastLoopUnavailable(f"the compiled loop needs the repository's firmware/core (its controller, "
-                                      f"not found in {FIRMWARE_CORE})")
+        if not all(p.is_file() for p in controller_sources()):
+            raise FastLoopUnavailable(f"the compiled loop needs the firmware's controller source, not found in "
+                                      f"{shipped.firmware_core_dir()}: reinstall twin")
         lib = ctypes.CDLL(str(build()))
         lib.twin_controller_layout.restype = ctypes.c_size_t
         lib.twin_controller_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t), ctypes.c_size_t]

@@ -35,14 +35,15 @@ def _load():
     if _LIB is None:
         from twin.rig import fastloop
 
-        missing = [p.name for p in fastloop.CONTROLLER_SOURCES if not p.is_file()]
+        sources = fastloop.controller_sources()
+        missing = [p.name for p in sources if not p.is_file()]
         if missing:
-            raise InputError(f"--controller firmware needs the repository's firmware/core ({', '.join(missing)} not found "
-                             f"in {fastloop.FIRMWARE_CORE}): run it from a clone of the repository")
+            raise InputError(f"--controller firmware needs the firmware's controller source ({', '.join(missing)} not found "
+                             f"in {sources[0].parent}): reinstall twin")
         try:
-            path = fastloop.build(SOURCE, include_dirs=(fastloop.FIRMWARE_CORE,), depends=fastloop.CONTROLLER_SOURCES)
+            path = fastloop.build(SOURCE, include_dirs=(sources[0].parent,), depends=sources)
         except fastloop.FastLoopUnavailable as exc:
-            raise InputError(f"--controller firmware: {exc}") from None
+            raise InputError(f"--controller firmware: {exc} (--controller reference runs the Python port, with no compiler)") from None
         lib = ctypes.CDLL(str(path))
         lib.sil_size.restype = ctypes.c_size_t
         f32p = ctypes.POINTER(ctypes.c_float)

@@ -30,7 +30,8 @@ import mujoco
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import ASSETS_DIR, load, require_positive
+from twin import shipped
+from twin.params import load, require_positive
 
 # Paper, section V, eq. (16): the motor model identified on the rig from an
 # open-loop 1-10 Hz sweep, G(s) = EQ16_B0 / (s^2 + EQ16_A1 s + EQ16_A0), from the
@@ -41,7 +42,6 @@ EQ16_A0 = 1.1053e5  # 1/s^2
 EQ16_DC_GAIN_RAD_S_PER_UNIT = EQ16_B0 / EQ16_A0  # 10.834 rad/s per unit of mc
 
 AXES = ("pitch", "roll")
-MODEL_DIR = ASSETS_DIR / "simulator"
 
 # Names in the MJCF that build_model edits.
 JOINT_NAME = "rotor"
@@ -151,10 +151,10 @@ def model_path(axis: str) -> Path:
     Returns
     -------
     Path
-        assets/simulator/simulator_AXIS.xml.
+        assets/simulator/simulator_AXIS.xml (TWIN_RIG_DIR's simulator/ if it holds one, twin/shipped.py).
     """
     _check_axis(axis)
-    return MODEL_DIR / f"simulator_{axis}.xml"
+    return shipped.asset(f"simulator/simulator_{axis}.xml")
 
 
 def build_model(axis: str, motor: MotorParams | None = None,

@@ -34,7 +34,7 @@ import numpy as np
 
 from twin.runfolder import csvio
 from twin.cli import atomic_dir
-from twin.params import REPO_DIR
+from twin import shipped
 from twin.runfolder.layout import (  # noqa: F401 - the contract's names, read from here by the writers and the tests
     GROUNDTRUTH_DATA, GROUNDTRUTH_DIR, IMU_DATA, IMU_DIR, IMU_RAW, IMU_SENSOR_YAML, TRACE_COLUMNS)
 
@@ -75,18 +75,31 @@ def versions() -> dict[str, str]:
     }
 
 
+def provenance() -> dict[str, Any]:
+    """meta.json's record of what made a run: the package versions, the clone's commit, the user's rig folder.
+
+    The same three keys, in this order, end the meta.json of every run folder
+    this project writes (twin runs, captures, imported logs).
+    """
+    return {"versions": versions(), "git_revision": git_revision(), "rig_dir": shipped.rig_dir_record()}
+
+
 @functools.lru_cache(maxsize=1)
 def git_revision() -> str | None:
-    """The checkout's commit (with '-dirty' for local changes), or None outside git.
+    """The clone's commit (with '-dirty' for local changes), or None for an installed twin (its version says it).
 
     Asked once per process: two git commands cost a few ms each, paid by every
-    run of a dataset worker otherwise.
+    run of a dataset worker otherwise. An installed twin never asks git: the
+    folder it lives in may be inside somebody else's repository.
     """
+    if shipped.layout() != "clone":
+        return None
+    root = shipped.shipped_assets_dir().parent
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_DIR, capture_output=True, text=True, timeout=5)
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
         if rev.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO_DIR, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True, timeout=5)
         return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return None

@@ -99,8 +99,7 @@ def run_meta(opts: RunOptions, prof, trace, tracking, imu_meta, params: Params, 
             "controller": as_dict(controller_params),
             "imu": as_dict(imu_params),
         },
-        "versions": runs.versions(),
-        "git_revision": runs.git_revision(),
+        **runs.provenance(),
     }
 
 

@@ -35,10 +35,9 @@ from twin.sensor import allan
 from twin.runfolder import rundata, runs
 from twin.validation.alignment import METHOD_CYCLE, METHOD_SIGNAL, Alignment
 from twin.errors import InputError
-from twin.params import REPO_DIR, read_toml
+from twin.params import default_path, read_toml
 
 IMU_AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
-DEFAULT_TOLERANCES = REPO_DIR / "assets" / "params" / "compare.toml"
 ALIGN_MODES = ("auto", "signal", "cycle")  # twin.compare --align
 WELCH_SEGMENT_S = 1.0  # 1 Hz resolution: resolves the wave band (0.1-2 Hz) coarsely, keeps the estimate smooth
 
@@ -65,7 +64,7 @@ def load_tolerances(path: str | Path | None = None) -> Tolerances:
     InputError
         Missing file, key or a non-positive value.
     """
-    path = Path(path) if path is not None else DEFAULT_TOLERANCES
+    path = Path(path) if path is not None else default_path("compare")
     table = read_toml(path).get("tolerances")
     if not isinstance(table, dict):
         raise InputError(f"{path}: no [tolerances] table")

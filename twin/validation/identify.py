@@ -514,8 +514,9 @@ def plot_fig7(result: FitResult, out, reference: SecondOrderModel = EQ16, title:
     title : str, optional
         Figure title.
     """
-    import matplotlib
+    from twin import extras
 
+    matplotlib = extras.require("matplotlib", "drawing the identification figure")
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 

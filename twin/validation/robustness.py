@@ -73,9 +73,9 @@ def static_pose_cases() -> list[Case]:
 
 
 def _profile_name(wave: str) -> str:
-    from twin.params import ASSETS_DIR
+    from twin import shipped
 
-    return str(ASSETS_DIR / "profiles" / "static_poses.csv") if wave == STATIC_POSES else wave
+    return str(shipped.asset("profiles/static_poses.csv")) if wave == STATIC_POSES else wave
 
 
 def grid(friction_n_m: Iterable[float], cogging_n_m: Iterable[float], cogging_phase_rad: Iterable[float],

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+from twin import extras
+from twin.cli import atomic_file
 
+matplotlib = extras.require("matplotlib", "drawing a figure")
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-from twin.cli import atomic_file  # noqa: E402
 
 
 def save(fig, path: str | Path, dpi: int = 120) -> None:
