@@ -1,8 +1,10 @@
-"""Nothing of the user's is ever replaced by an output (issue 18, item 1).
+"""Nothing of the user's is ever replaced by an output (issue 18, item 1; issue 28).
 
-Every command that writes a folder (`--out`) replaces only a folder that the
-same kind of command wrote before; anything else is refused with one line and
-exit 2 before any work starts, and is left byte for byte as it was.
+Every command that writes a folder (`--out`) replaces only a folder whose
+files are all as the project's manifests list them (twin/output.py); anything
+else is refused with one line and exit 2 before any work starts, and is left
+byte for byte as it was. tests/test_outputs.py tests the rule itself, and
+tools/bad_input_census.py runs every command that writes against it.
 """
 
 from __future__ import annotations
@@ -91,9 +93,9 @@ def test_compare_refuses_a_users_folder_and_replaces_its_own_report(tmp_path, us
     assert (tmp_path / "cmp" / "metrics.json").is_file()
     again = run(compare + ["cmp"], tmp_path)
     assert again.returncode in (0, 1), again.stderr
-    # a comparison's folder is not a run folder, and a run folder is not a comparison's
-    refused(run(compare + ["a"], tmp_path))
-    refused(run(["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "cmp"], tmp_path))
+    # an input is never the output
+    r = run(compare + ["a"], tmp_path)
+    assert r.returncode == 2 and "which this command reads" in r.stderr and (tmp_path / "a" / "trace.csv").is_file()
 
 
 def test_calibrate_refuses_a_users_folder_before_fitting(users_things):
@@ -165,3 +167,45 @@ def test_an_out_under_a_file_is_refused_before_the_run(users_things, out):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
     assert "wrote" not in r.stdout
     assert snapshot(users_things) == before
+
+
+def test_a_rerun_onto_its_own_outputs_needs_no_flag(tmp_path):
+    """Issue 28: each command that wrote an output replaces it on a rerun; files added beside a trace keep the run
+    folder the project's, so twin.run replaces it whole afterwards."""
+    steps = [
+        ["-m", "twin.run", "--profile", "regular", "--duration", "2", "--quiet", "--out", "r"],
+        ["-m", "twin.identify", "r", "--no-plot"],
+        ["-m", "twin.export", "r", "--to", "mcap"],
+        ["-m", "twin.profile", "--out", "p.csv"],
+        ["-m", "twin.plot_tracking", "r", "--out", "f.png"],
+        ["-m", "twin.run", "--profile", "static", "--duration", "60", "--quiet", "--out", "s"],
+        ["-m", "twin.allan", "s", "--no-plot"],
+    ]
+    for _ in range(2):
+        for args in steps:
+            r = run(args, tmp_path)
+            assert r.returncode == 0, (args, r.stderr)
+    assert (tmp_path / "r" / "identify.json").is_file() and (tmp_path / "s" / "allan" / "allan.csv").is_file()
+    r = run(steps[0], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "r" / "identify.json").exists()  # the project's own file, replaced with its folder
+    assert not [p.name for p in tmp_path.rglob(".*") if p.name != ".twin-manifest.json"]  # no lock or temporary left
+
+
+def _census_cases():
+    sys.path.insert(0, str(REPO / "tools"))
+    try:
+        import bad_input_census
+    finally:
+        sys.path.pop(0)
+    return bad_input_census, [c for c in bad_input_census.cases(REPO) if c[0].startswith("28 ")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", range(len(_census_cases()[1])), ids=[c[0][3:] for c in _census_cases()[1]])
+def test_every_command_that_writes_leaves_the_users_files_as_they_were(case):
+    """Issue 28's census cases (tools/bad_input_census.py): a place holding files named like the command's outputs
+    plus one of the user's is left byte for byte; two copies racing for one new output: one writes, one is refused."""
+    census, cases = _census_cases()
+    name, setup, argv, *expect = cases[case]
+    assert census.outcome(REPO, setup, argv, *expect, limit_s=240) == "refused", name

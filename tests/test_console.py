@@ -12,10 +12,10 @@ import pytest
 from twin import console
 
 REPO = Path(__file__).resolve().parent.parent
-# The command modules: twin/*.py with a main, the foundation (errors, params, cli, csvread, shipped, install_check,
+# The command modules: twin/*.py with a main, the foundation (errors, params, cli, output, csvread, shipped, install_check,
 # extras) and this module aside.
 COMMANDS = sorted(p.stem for p in (REPO / "twin").glob("*.py")
-                  if p.stem not in ("__init__", "errors", "params", "cli", "csvread", "console", "shipped",
+                  if p.stem not in ("__init__", "errors", "params", "cli", "output", "csvread", "console", "shipped",
                                     "install_check", "extras"))
 
 

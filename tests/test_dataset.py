@@ -54,8 +54,12 @@ def test_one_or_two_workers_give_the_same_bytes_and_the_parquet_rows_are_the_csv
     assert build(tmp_path / "b", cfg, 4, 2) == 0
     a, b = tree_bytes(tmp_path / "a"), tree_bytes(tmp_path / "b")
     assert a.keys() == b.keys() and a == b
-    # Without --csv a run folder holds its meta.json and sensor.yaml; the rows are in Parquet.
-    assert sorted(k for k in a if k.startswith("runs/run_0000/")) == ["runs/run_0000/mav0/imu0/sensor.yaml", "runs/run_0000/meta.json"]
+    # Without --csv a run folder holds its meta.json and sensor.yaml (and the manifest of the two: docs/design.md,
+    # Outputs); the rows are in Parquet.
+    assert sorted(k for k in a if k.startswith("runs/run_0000/")) == [
+        "runs/run_0000/.twin-manifest.json", "runs/run_0000/mav0/imu0/sensor.yaml", "runs/run_0000/meta.json"]
+    listed = json.loads(a["runs/run_0000/.twin-manifest.json"])["files"]
+    assert sorted(listed) == ["mav0/imu0/sensor.yaml", "meta.json"]
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert [r["index"] for r in manifest["runs"]] == [0, 1, 2, 3]
     assert {r["split"] for r in manifest["runs"]} <= {"train", "validation", "test"}

@@ -85,7 +85,8 @@ def case_inputs(name: str):
 
 
 def make(*targets: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["make", "-C", str(FIRMWARE), *targets], capture_output=True, text=True)
+    # PYTHON: the Makefile's scripts run with the interpreter running the tests (python3 on PATH may lack twin's deps)
+    return subprocess.run(["make", "-C", str(FIRMWARE), f"PYTHON={sys.executable}", *targets], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ TWIN = Path(__file__).resolve().parent.parent / "twin"
 # The pipeline's order, bottom first; a stage may import its own modules and any stage of a lower rank.
 RANK = {"foundation": 0, "sea": 1, "rig": 2, "sensor": 3, "runfolder": 4, "sim": 5, "hardware": 6, "validation": 6,
         "data": 7, "viewing": 8, "commands": 9}
-FOUNDATION = {"twin", "twin.errors", "twin.params", "twin.cli", "twin.csvread", "twin.shipped", "twin.install_check",
+FOUNDATION = {"twin", "twin.errors", "twin.params", "twin.cli", "twin.output", "twin.csvread", "twin.shipped", "twin.install_check",
               "twin.extras"}
 
 

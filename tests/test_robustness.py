@@ -46,7 +46,7 @@ def test_the_command_writes_its_table_and_refuses_a_foreign_folder(tmp_path, cap
     capsys.readouterr()
     assert run_main(study_main, ["--out", str(tmp_path / "mine"), "--quick"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "holds other files" in err[0]
+    assert len(err) == 1 and "holds what twin did not write (notes.txt" in err[0]
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
     assert run_main(study_main, ["--out", str(tmp_path / "x"), "--noise-mrad", "-1"]) == 2
 

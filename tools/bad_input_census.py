@@ -1,4 +1,4 @@
-"""Run the bad inputs of issue 18 against a checkout and count the outcomes (developer script).
+"""Run the bad inputs of issue 18 (and the outputs of issue 28) against a checkout and count the outcomes (developer script).
 
     python tools/bad_input_census.py                      # this checkout
     python tools/bad_input_census.py --repo /tmp/old      # another revision's checkout, for before/after
@@ -14,13 +14,17 @@ on PYTHONPATH) and sorts what happened into one outcome:
     wrong      exit 0 (or a PASS) where the input should have been refused; or bytes left half-written
     hang       no answer within the case's time limit
 
-The cases follow the issue's numbered items (the item is the case name's
-first number). Prints one line per case and the counts.
+The cases follow issue 18's numbered items (the item is the case name's
+first number); the cases numbered 28 are issue 28's, every command that
+writes against a place holding the user's files, and two commands racing for
+one new output ("race": one must write it and the other be refused, with one
+line). Prints one line per case and the counts.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -74,9 +78,9 @@ def cases(repo: Path):
                 path.write_bytes(value if isinstance(value, bytes) else value.encode())
         return setup
 
-    def run_folder(name):
+    def run_folder(name, *extra):
         def setup(d: Path):
-            subprocess.run([sys.executable, *RUN, "--out", name], cwd=d, env=env(repo), capture_output=True, check=True)
+            subprocess.run([sys.executable, *RUN, "--out", name, *extra], cwd=d, env=env(repo), capture_output=True, check=True)
         return setup
 
     def both(*steps):
@@ -132,6 +136,65 @@ def cases(repo: Path):
     yield "11 allan a garbage CSV", files(**{"imu.csv": GARBAGE}), [*_allan(repo), "imu.csv", "--out", "a"], "refuse"
     yield "11 run Ctrl-C while importing", files(), ["-m", "twin.run", "--quiet", "--out", "r", "#SIGINT 0.2"], "refuse"
     yield "12 run --duration 1e7", files(), ["-m", "twin.run", "--quiet", "--duration", "1e7", "--out", "r"], "refuse"
+    yield from output_cases(repo, files, run_folder, both)
+
+
+def output_cases(repo: Path, files, run_folder, both):
+    """Issue 28: every command that writes, pointed at a place holding files named like its outputs and one of the
+    user's; each must leave all of them as they were (refused, or written elsewhere); two commands racing for one
+    new output: one writes, the other is refused ("#RACE")."""
+    def place(folder: str, *names: str):
+        return files(**{f"{folder}__{n}": f"the user's {n}\n" for n in names}, **{f"{folder}__notes.txt": "mine\n"})
+
+    def into_run(*names: str):  # a run folder of the twin's into which the user put files named like an output
+        return both(run_folder("r"), files(**{f"r__{n}": f"the user's {n}\n" for n in names}))
+
+    run = ["-m", "twin.run", "--duration", "0.5", "--quiet"]
+    yield "28 run --out a run folder with the user's notebook", both(run_folder("r"), files(**{"r__notes.ipynb": "{}"})), \
+        [*run, "--out", "r"], "refuse", "notes.ipynb"
+    yield "28 run --out a folder like a run's", place("r", "meta.json", "trace.csv"), [*run, "--out", "r"], "refuse"
+    yield "28 Run.write onto a run folder with the user's notebook", both(run_folder("r"), files(**{"r__notes.ipynb": "{}"})), \
+        ["-c", "import sys, twin; from twin.cli import run_main; sys.exit(run_main(lambda a: twin.simulate(duration_s=0.5).write('r')))"], \
+        "refuse", "notes.ipynb"
+    yield "28 paper --out a folder like a paper's", place("p", "README.md", "table_iii.json", "fig4_regular.png"), \
+        ["-m", "twin.paper", "--runs", "1", "--out", "p"], "refuse"
+    yield "28 robustness --out a folder like its own", place("rb", "results.csv", "README.md", "robustness.png"), \
+        ["-m", "twin.robustness", "--quick", "--out", "rb"], "refuse"
+    yield "28 table3_fit --out a folder like its own", place("t", "README.md", "table3_fit.json"), \
+        ["-m", "twin.table3_fit", "--friction-mnm", "1", "--repeats", "1", "--out", "t"], "refuse"
+    yield "28 allan RUN/allan holding the user's", both(run_folder("r"), place("r__allan", "allan.csv", "allan_fit.csv")), \
+        [*_allan(repo), "r"], "refuse"
+    yield "28 identify beside a trace: the user's identify.json", into_run("identify.json", "identify.png"), \
+        ["-m", "twin.identify", "r"], "refuse"
+    yield "28 compare --out a folder with a metrics.json", both(run_folder("r"), files(**{"c__metrics.json": "{not json", "c__notes.txt": "mine\n"})), \
+        ["-m", "twin.compare", "r", "r", "--out", "c"], "refuse"
+    yield "28 calibrate --out a folder with a calibration.json", both(run_folder("r", "--profile", "chirp", "--duration", "20"), place("c", "calibration.json")), \
+        ["-m", "twin.calibrate", "--chirp", "r", "--out", "c"], "refuse"
+    yield "28 capture --out a folder like a run's", both(files(**{"x.cap": b"TWINCAP2\n{}\n"}), place("c", "meta.json", "raw.cap")), \
+        ["-m", "twin.capture", "--from-raw", "x.cap", "--out", "c"], "refuse"
+    yield "28 import_log --out a folder like a run's", both(files(**{"log.csv": "time_s,angle_rad\n0,0\n"}), place("i", "meta.json")), \
+        ["-m", "twin.import_log", "log.csv", "--out", "i"], "refuse"
+    yield "28 export onto the user's .mcap", both(run_folder("r"), files(**{"r.mcap": "the user's\n"})), \
+        ["-m", "twin.export", "r", "--to", "mcap"], "refuse"
+    yield "28 dataset --out a folder with the user's manifest.json", place("ds", "manifest.json", "dataset.json"), \
+        ["-m", "twin.dataset", "--runs", "1", "--workers", "1", "--out", "ds"], "refuse"
+    yield "28 profile --out the user's CSV and JSON", files(**{"p.csv": "time_s,angle_rad,rate_rad_s,accel_rad_s2\n", "p.json": "{}"}), \
+        ["-m", "twin.profile", "--out", "p.csv"], "refuse"
+    yield "28 profile --plot onto the user's PNG", files(**{"p.png": "the user's\n"}), \
+        ["-m", "twin.profile", "--out", "p.csv", "--plot", "p.png"], "refuse"
+    yield "28 plot_tracking onto the user's PNG", both(run_folder("r"), files(**{"f.png": "the user's\n"})), \
+        ["-m", "twin.plot_tracking", "r", "--out", "f.png"], "refuse"
+    yield "28 plot_imu onto the user's PNG", both(run_folder("r"), files(**{"f.png": "the user's\n"})), \
+        ["-m", "twin.plot_imu", "r", "--out", "f.png"], "refuse"
+    yield "28 view --rrd onto the user's file", both(run_folder("r"), files(**{"v.rrd": "the user's\n"})), \
+        ["-m", "twin.view", "r", "--rrd", "v.rrd"], "refuse"
+    yield "28 run --rrd onto the user's file", files(**{"v.rrd": "the user's\n"}), [*run, "--out", "r", "--rrd", "v.rrd"], "refuse"
+    yield "28 filters --json onto the user's JSON", both(run_folder("r"), files(**{"e.json": "the user's\n"})), \
+        ["-m", "twin.filters", "evaluate", "r", "--json", "e.json"], "refuse"
+    yield "28 run: two racing for one new --out", files(), [*run[:-3], "--duration", "3", "--quiet", "--out", "new", "#RACE"], "race"
+    yield "28 export: two racing for one new file", run_folder("r"), ["-m", "twin.export", "r", "--to", "mcap", "--out", "x.mcap", "#RACE"], "race"
+    yield "28 profile: two racing for one new CSV", files(), \
+        ["-m", "twin.profile", "--duration", "20000", "--out", "p.csv", "#RACE"], "race"
 
 
 def env(repo: Path) -> dict[str, str]:
@@ -144,7 +207,10 @@ def outcome(repo: Path, setup, argv: list[str], expect: str, must_say: str = "",
         setup(d)
         before = snapshot(d)
         sigint = [a for a in argv if a.startswith("#SIGINT")]
+        race = "#RACE" in argv
         argv = [a for a in argv if not a.startswith("#")]
+        if race:
+            return _race(repo, d, argv, before, limit_s)
         proc = subprocess.Popen([sys.executable, *argv], cwd=d, env=env(repo), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, start_new_session=True)
         try:
@@ -166,6 +232,29 @@ def outcome(repo: Path, setup, argv: list[str], expect: str, must_say: str = "",
         return "done" if code in (0, 3) else "wrong"
     lines = err.strip().splitlines()
     if code in (2, 130) and len(lines) == 1 and after.keys() == before.keys() and must_say in lines[0]:
+        return "refused"
+    return "wrong"
+
+
+def _race(repo: Path, d: Path, argv: list[str], before: dict, limit_s: float) -> str:
+    """Two copies of one command started together on one new output: one must write it, the other be refused."""
+    procs = [subprocess.Popen([sys.executable, *argv], cwd=d, env=env(repo), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, start_new_session=True) for _ in range(2)]
+    try:
+        results = [(p.wait(timeout=limit_s), p.communicate()[1]) for p in procs]
+    except subprocess.TimeoutExpired:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+        return "hang"
+    after = snapshot(d)
+    if any("Traceback" in err for _, err in results):
+        return "traceback"
+    if any(k not in after or after[k] != v for k, v in before.items()):
+        return "lost"
+    codes = sorted(code for code, _ in results)
+    refused_line = [err for code, err in results if code == 2]
+    if codes == [0, 2] and len(refused_line[0].strip().splitlines()) == 1 and "another command" in refused_line[0]:
         return "refused"
     return "wrong"
 

@@ -23,6 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin.viewing import viz  # noqa: E402
+from twin import output  # noqa: E402
 from twin.cli import run_main  # noqa: E402
 from twin.errors import InputError  # noqa: E402
 
@@ -65,12 +66,14 @@ def main(argv=None) -> int:
     if not Path(args.chromium).is_file():
         raise InputError(f"{args.chromium}: no such browser (apt-get install chromium)")
     width, _, height = args.size.partition("x")
-    with tempfile.TemporaryDirectory() as tmp, viz.served(args.rrd, args.web_port, args.grpc_port):
+    output.claim_file(args.out)  # before the browser starts: a file of the user's there is refused
+    with tempfile.TemporaryDirectory() as tmp, viz.served(args.rrd, args.web_port, args.grpc_port), \
+            output.atomic_path(args.out) as shot:
         script = Path(tmp) / "shot.js"
         script.write_text(SHOT_JS)
         time.sleep(2.0)  # let the server bind its ports
         env = dict(os.environ, NODE_PATH=str(Path(args.node_modules).resolve()))
-        subprocess.run(["node", str(script), viz.web_url(args.web_port, args.grpc_port), str(Path(args.out).resolve()),
+        subprocess.run(["node", str(script), viz.web_url(args.web_port, args.grpc_port), str(shot.resolve()),
                         width, height, str(int(args.wait_s * 1000)), args.chromium], env=env, check=True, timeout=180)
     print(f"wrote {args.out}")
     return 0

@@ -12,7 +12,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin.rig import tuning  # noqa: E402
-from twin.cli import Parser, atomic_file, run_main  # noqa: E402
+from twin.cli import Parser, run_main  # noqa: E402
+from twin.output import atomic_file
 from twin.rig.controller import load_schedule  # noqa: E402
 from twin.params import default_path  # noqa: E402
 

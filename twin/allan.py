@@ -31,7 +31,8 @@ from twin.sensor import allan, imu, imu_config
 
 
 from twin.runfolder import euroc, layout
-from twin.cli import Parser, atomic_file, run_main
+from twin.cli import Parser, run_main
+from twin.output import atomic_dir, atomic_file, claim_folder
 from twin.errors import InputError
 from twin.params import default_path
 
@@ -224,7 +225,8 @@ def analyse(args) -> int:
     csv_path = imu_csv_path(args.run)
     base_path = Path(args.params) if args.params else default_path("imu")
     base = imu_config.load_imu(base_path)
-    out = Path(args.out) if args.out else (Path(args.run) if Path(args.run).is_dir() else csv_path.parent) / "allan"
+    out = claim_folder(Path(args.out) if args.out else (Path(args.run) if Path(args.run).is_dir() else csv_path.parent) / "allan",
+                       inputs=(csv_path,))
     stamps, data = read_euroc_imu(csv_path)
     rate_hz = (stamps.size - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
     print(f"read {csv_path}: {stamps.size} samples at {rate_hz:.6g} Hz ({stamps.size / rate_hz:.1f} s)")
@@ -234,15 +236,12 @@ def analyse(args) -> int:
     params, notes = fitted_params(base, rate_hz, fits, gm)
     # What we write must load back (it goes through the same checks as any file).
     imu_config.check_imu(params, "fitted parameters")
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_file(out / "allan.csv") as f:
-        f.write(allan_csv(result))
-    with atomic_file(out / "allan_fit.csv") as f:
-        f.write(fit_csv(fits, gm))
-    with atomic_file(out / "imu_fitted.toml") as f:
-        f.write(fitted_toml(params, str(args.run), base_path, notes))
-    if not args.no_plot:
-        _save(allan_figure(result, fits, f"Overlapping Allan deviation of {csv_path}"), out / "allan.png")
+    with atomic_dir(out) as tmp:
+        (tmp / "allan.csv").write_text(allan_csv(result))
+        (tmp / "allan_fit.csv").write_text(fit_csv(fits, gm))
+        (tmp / "imu_fitted.toml").write_text(fitted_toml(params, str(args.run), base_path, notes))
+        if not args.no_plot:
+            _save(allan_figure(result, fits, f"Overlapping Allan deviation of {csv_path}"), tmp / "allan.png")
     print(f"{'channel':8} {'N [u/rtHz]':>12} {'K [u/s/rtHz]':>14} {'B [u]':>11} {'tau_min s':>10} {'GM sigma':>10} {'GM T s':>8}")
     for name, f, (s, t) in zip(CHANNELS, fits, gm):
         print(f"{name:8} {f.white_density:12.4e} {f.random_walk:13.4e}{'<' if f.random_walk_is_bound else ' '} "

@@ -45,7 +45,8 @@ from twin.sensor import groundtruth, imu_calibration, imu_config
 from twin.runfolder import csvio, rundata
 from twin.validation import calibrate
 from twin.params import default_path
-from twin.cli import Parser, atomic_dir, check_out, run_main
+from twin.cli import Parser, run_main
+from twin.output import atomic_dir, claim_folder
 from twin.errors import InputError
 
 
@@ -111,7 +112,7 @@ def check_improvement(hw_dir: str, base: tuple[Path, Path], fitted: tuple[Path, 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    check_out(args.out, "calibration.json")  # before the fits
+    claim_folder(args.out, inputs=(args.chirp, args.profile_run, args.static, args.static_poses))  # before the fits
     cmd = "python -m twin.calibrate " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     base_motor_path = Path(args.motor_params) if args.motor_params else Path(default_path("motor"))
     base_imu_path = Path(args.imu_params) if args.imu_params else Path(default_path("imu"))
@@ -176,7 +177,7 @@ def main(argv=None) -> int:
                             comments=imu_comments)
     summary["synthetic"] = synthetic
     out = Path(args.out)
-    with atomic_dir(out, "calibration.json") as tmp:
+    with atomic_dir(out) as tmp:
         (tmp / "motor.toml").write_text(motor_text)
         (tmp / "imu.toml").write_text(imu_text)
         plant.load_motor(tmp / "motor.toml")  # what twin.run will read back

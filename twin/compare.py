@@ -38,10 +38,10 @@ import numpy as np
 from twin.runfolder import csvio, rundata, runs
 from twin.validation import alignment, comparison
 from twin import view as viewer
-from twin.cli import Parser, atomic_dir, check_out
+from twin.cli import Parser
+from twin.output import atomic_dir, claim_folder
 from twin.errors import InputError
 
-COMPARE_MARKER = "metrics.json"  # what makes a folder a comparison this command wrote (check_out)
 
 
 def parse_args(argv):
@@ -245,7 +245,7 @@ def _physics_lines(result: dict) -> list[str]:
 
 def write_outputs(out: Path, a, b, al, result: dict) -> None:
     """report.md, metrics.json and the PNGs, written atomically as one folder."""
-    with atomic_dir(out, COMPARE_MARKER) as tmp:
+    with atomic_dir(out) as tmp:
         figures = _figures(tmp, a, b, al, result)
         csvio.write_json(tmp / "metrics.json", result)
         (tmp / "report.md").write_text(report_md(result, figures))
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(getattr(args, name)) and getattr(args, name) > 0):
             raise InputError(f"--{name.replace('_', '-')} must be a positive number")
     out = Path(args.out) if args.out else Path("runs") / f"compare_{Path(args.run_a).name}_vs_{Path(args.run_b).name}"
-    check_out(out, COMPARE_MARKER)
+    claim_folder(out, inputs=(args.run_a, args.run_b))
     a, b, al, result = compare(args.run_a, args.run_b, args.tolerances, args.rate_hz, args.window_s, args.max_lag_s, args.align)
     write_outputs(out, a, b, al, result)
     print(f"alignment: {al.method}; offset {al.offset_s * 1e3:.4f} ms, drift {al.drift_ppm:.3f} ppm (A onto B)")

@@ -18,7 +18,8 @@ import sys
 from pathlib import Path
 
 from twin.validation import identify
-from twin.cli import Parser, atomic_file, run_main, seed as seed_arg
+from twin.cli import Parser, run_main, seed as seed_arg
+from twin.output import atomic_file, claim_file
 from twin.errors import InputError
 from twin.runfolder import csvio
 
@@ -70,17 +71,24 @@ def twin_trace(axis: str, seed: int, velocity: str) -> identify.Trace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.twin:
-        source = f"twin {args.twin} (open-loop chirp, seed {args.seed})"
-        trace = twin_trace(args.twin, args.seed, args.velocity)
         stem = Path(f"identify_twin_{args.twin}")
         json_path, png_path = stem.with_suffix(".json"), stem.with_suffix(".png")
     else:
-        source = str(args.run)
-        trace = identify.load_trace(args.run, args.velocity)
+        if not args.run.exists():
+            raise InputError(f"{args.run}: no such file or run folder")
         folder = args.run if args.run.is_dir() else args.run.parent
         json_path, png_path = folder / "identify.json", folder / "identify.png"
-    json_path = args.json or json_path
+    trace_file = None if args.twin else (args.run / identify.TRACE_NAME if args.run.is_dir() else args.run)
+    json_path = claim_file(args.json or json_path, inputs=(trace_file,))  # before any work: a file of the user's is refused
     png_path = args.png or png_path
+    if not args.no_plot:
+        claim_file(png_path, inputs=(trace_file,))
+    if args.twin:
+        source = f"twin {args.twin} (open-loop chirp, seed {args.seed})"
+        trace = twin_trace(args.twin, args.seed, args.velocity)
+    else:
+        source = str(args.run)
+        trace = identify.load_trace(args.run, args.velocity)
 
     print(f"fitting {len(trace.time_s)} rows at {1.0 / trace.sample_period_s:g} Hz "
           f"(velocity from {trace.velocity_source}) ...", file=sys.stderr)

@@ -28,7 +28,8 @@ import numpy as np
 from twin.rig import metrics, tuning
 from twin.csvread import read_columns
 from twin.runfolder import csvio
-from twin.cli import Parser, atomic_file, run_main
+from twin.cli import Parser, run_main
+from twin.output import atomic_dir, claim_folder
 from twin.rig.encoder import load_encoder
 from twin.errors import InputError
 from twin.validation.table3 import PAPER_TABLE_III, PROFILES
@@ -66,15 +67,22 @@ def main(argv: list[str] | None = None) -> int:
     from twin.sea import profile
     from twin.viewing import plots
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    final = claim_folder(args.out)  # before any work: a folder of the user's is refused, not replaced
+    with atomic_dir(final) as out:  # the figures, the tables and the runs, renamed into place once all are made
+        wall_s = _reproduce(args, final, out, plots, profile)
+    print(f"wrote {final} (README.md, table_iii.json, the figures and runs/) in {wall_s:.0f} s")
+    return 0
+
+
+def _reproduce(args, final: Path, out: Path, plots, profile) -> float:
+    """main's work, written into `out` (the temporary folder that becomes `final`); returns its wall seconds."""
     t0 = time.perf_counter()
     written = []
 
     def save(fig, name):
         plots.save(fig, out / name)
         written.append(name)
-        print(f"wrote {out / name}")
+        print(f"made {final / name}")
 
     # Figs. 4 and 5: the ship model.
     for wave, name in (("regular", "fig4_regular.png"), ("irregular", "fig5_irregular.png")):
@@ -165,10 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     readme = ["# The paper reproduced by the twin", "", f"Made by `python -m twin.paper --out {args.out}` in {result['wall_s']:.0f} s.", "",
               f"## Table III (rad): ensemble average of {args.runs} twin runs per profile, encoder noise {args.encoder_noise_rad:g} rad rms", "",
               table_md, "", "## Figures", ""] + [f"- [{n}]({n})" for n in written]  # fmt: skip
-    with atomic_file(out / "README.md") as f:
-        f.write("\n".join(readme) + "\n")
-    print(f"wrote {out / 'README.md'} and {out / 'table_iii.json'} in {result['wall_s']:.0f} s")
-    return 0
+    (out / "README.md").write_text("\n".join(readme) + "\n")
+    return result["wall_s"]
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import numpy as np
 
 from twin.sensor import imu, imu_config
 from twin.cli import Parser, run_main
+from twin.output import claim_file
 from twin.errors import InputError
 from twin.runfolder.layout import IMU_DATA
 from twin.runfolder.runs import read_meta
@@ -86,11 +87,14 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if not args.bandwidth and not (args.runs and args.out):
         raise InputError("give run folders with --out, or --bandwidth PNG")
+    if args.runs and not args.out:
+        raise InputError("--out PNG is needed for the run folders")
+    for png in (args.out if args.runs else None, args.bandwidth):
+        if png:
+            claim_file(png, inputs=args.runs or ())  # before any work: a file of the user's there is refused
     from twin.viewing import plots
 
     if args.runs:
-        if not args.out:
-            raise InputError("--out PNG is needed for the run folders")
         fig = plots.imu_figure([load_imu_run(r) for r in args.runs], "MAX21100 outputs on the twin (paper Fig. 12)")
         plots.save(fig, args.out)
         print(f"wrote {args.out}")

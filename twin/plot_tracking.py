@@ -13,6 +13,7 @@ from twin.csvread import read_columns
 from twin.cli import Parser, run_main
 from twin.errors import InputError
 from twin.runfolder.runs import read_meta
+from twin.output import claim_file
 
 
 def main(argv=None) -> int:
@@ -21,6 +22,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--title", default="Tracking of the motion profile")
     args = parser.parse_args(argv)
+    claim_file(args.out, inputs=args.runs)  # before the runs are read: a file of the user's there is refused
+    from twin.viewing import plots  # and a missing [plot] extra said now
+
     panels = []
     for run in args.runs:
         meta = read_meta(run)
@@ -30,8 +34,6 @@ def main(argv=None) -> int:
         m = metrics.tracking(cols["angle_rad"] - cols["reference_rad"])
         label = f"{meta.get('axis')} {meta.get('profile')} ({meta.get('source')}): MAXE {m['maxe_rad']:.4f} rad"
         panels.append({"label": label, **cols})
-    from twin.viewing import plots
-
     plots.save(plots.tracking_figure(panels, args.title), args.out)
     print(f"wrote {args.out}")
     return 0

@@ -9,11 +9,10 @@ CSV files and its figure.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
-from twin.cli import Parser, check_space, seed as seed_arg
+from twin.cli import Parser, seed as seed_arg
+from twin.output import atomic_path, check_space, claim_file
 from twin.errors import InputError
 from twin.rig.plant import motor_accel_limit
 from twin.runfolder import csvio, stream
@@ -21,57 +20,28 @@ from twin.sea import ship, waves
 from twin.sea.profile import (TABLE_STEP_S, InMemorySource, TableSource, check_source_feasible, model_profile, model_source,
                               read_user_profile)
 
-PROFILE_HEADER = "time_s,angle_rad,rate_rad_s,accel_rad_s2"  # how every profile CSV this command writes begins
-META_SOURCES = ("ship-model", "user-csv")  # the "source" of a profile's .json metadata
 PLOT_MAX_ROWS = 10_000_000  # 28 h of table: more points than a figure can show, and gigabytes to hold
 
 
-def _ours(csv_path: Path, meta_path: Path) -> bool:
-    """Whether an existing profile CSV / metadata pair is one this command wrote (so a rerun may replace it)."""
-    try:
-        if csv_path.exists():
-            with csv_path.open("rb") as f:
-                if not f.readline(200).decode("utf-8", "replace").startswith(PROFILE_HEADER):
-                    return False
-        if meta_path.exists():
-            return json.loads(meta_path.read_text()).get("source") in META_SOURCES
-    except (OSError, ValueError, AttributeError):
-        return False
-    return True
-
-
 def check_profile_out(out: Path) -> Path:
-    """The metadata path beside `out`; refuse, before any work, an --out that would replace what is not a profile."""
+    """The metadata path beside `out`; claim both (twin/output.py), before any work, or refuse what is not ours."""
     meta = csvio.meta_path(out)
     if out.suffix.lower() == ".json" or meta == out:
         raise InputError(f"{out}: --out names the CSV file; its metadata is written beside it as .json")
-    for path in (out, meta):
-        if path.is_symlink() or (path.exists() and not path.is_file()):
-            raise InputError(f"{path}: exists and is not a file; it is never replaced: choose another --out")
-    if (out.exists() or meta.exists()) and not _ours(out, meta):
-        raise InputError(f"{out}: it (or {meta.name}) exists and is not a profile this command wrote; it is never replaced: "
-                         "choose another --out, or move it away yourself")
-    if not out.absolute().parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    claim_file(out)
+    claim_file(meta)
     return meta
 
 
 def _write(out: Path, meta_out: Path, profile_or_source) -> int:
-    """The CSV and its metadata, each complete before it is renamed into place; returns the rows written."""
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        if isinstance(profile_or_source, TableSource):
+    """The metadata, then the CSV, each complete before it is renamed into place; returns the rows written."""
+    csvio.write_json(meta_out, profile_or_source.meta)
+    if isinstance(profile_or_source, TableSource):
+        with atomic_path(out) as tmp:
             stream.write_profile(tmp, profile_or_source)  # a piece at a time: any duration in bounded memory
-            rows = profile_or_source.n_rows
-        else:
-            csvio.write_columns(tmp, profile_or_source.columns())
-            rows = len(profile_or_source.time_s)
-        csvio.write_json(meta_out, profile_or_source.meta)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return rows
+        return profile_or_source.n_rows
+    csvio.write_columns(out, profile_or_source.columns())
+    return len(profile_or_source.time_s)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         plot = Path(args.plot)
         if plot.is_dir() or not plot.absolute().parent.is_dir() or plot.resolve() in (out.resolve(), meta_out.resolve()):
             raise InputError(f"--plot {plot}: give a PNG file path in an existing folder, apart from the profile's files")
+        claim_file(plot)
         from twin.viewing import plots  # a missing matplotlib is said now, before anything is written
     if args.input:
         source = InMemorySource(read_user_profile(args.input))

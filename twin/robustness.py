@@ -26,7 +26,8 @@ import numpy as np
 
 from twin.rig import plant
 from twin.validation import robustness
-from twin.cli import Parser, atomic_file, run_main
+from twin.cli import Parser, run_main
+from twin.output import atomic_dir, claim_folder
 from twin.rig.controller import load_controller
 from twin.rig.encoder import load_encoder
 from twin.errors import InputError
@@ -35,7 +36,6 @@ from twin.errors import InputError
 FULL = {"friction_mnm": (0.0, 1.0, 2.0, 3.0), "cogging_mnm": (0.0, 1.5, 3.0), "phase_rad": (0.0, np.pi / 2),
         "noise_mrad": (0.0, 0.25, 0.5)}
 QUICK = {"friction_mnm": (0.0, 3.0), "cogging_mnm": (0.0, 3.0), "phase_rad": (0.0, np.pi / 2), "noise_mrad": (0.0, 0.5)}
-OWN_FILES = ("results.csv", "README.md", "robustness.png")
 
 
 def parse_args(argv):
@@ -62,14 +62,6 @@ def parse_args(argv):
                         "(1: a perfect calibration; default: the controller file's [compensation])")
     p.add_argument("--title", default=None, help="a line for the README and the figure (what was studied)")
     return p.parse_args(argv)
-
-
-def check_out(out: Path) -> None:
-    """Refuse a file, or a folder holding anything but this command's own outputs."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: is a file")
-    if out.is_dir() and any(p.name not in OWN_FILES and not p.name.startswith(".") for p in out.iterdir()):
-        raise InputError(f"--out {out}: holds other files; choose a new folder")
 
 
 def _progress(t0: float):
@@ -125,8 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"--compensate: a fraction >= 0, got {a.compensate}")
     if a.seeds < 0 or a.workers < 1:
         raise InputError("--seeds must be at least 0 and --workers at least 1")
-    out = Path(a.out)
-    check_out(out)
+    out = claim_folder(a.out)  # before the study: a folder of the user's is refused, not replaced
+    from twin.viewing import plots  # and a missing [plot] extra said now
     motor = plant.load_motor(a.motor_params)
     params = {"motor": motor, "encoder": load_encoder(a.encoder_params),
               "controller": load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
@@ -147,16 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     worst = robustness.worst_by_disturbance(rows)
     title = a.title or "the shipped parameters"
     command = "python -m twin.robustness " + shlex.join(argv if argv is not None else sys.argv[1:])
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_file(out / "results.csv") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(rows[0].keys())
-        w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows + poses)
-    with atomic_file(out / "README.md") as f:
-        f.write(report(rows, worst, title, command, poses))
-    from twin.viewing import plots
-
-    plots.save(plots.robustness_figure(worst, title), out / "robustness.png")
+    with atomic_dir(out) as tmp:
+        with open(tmp / "results.csv", "w") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(rows[0].keys())
+            w.writerows([repr(v) if isinstance(v, float) else v for v in r.values()] for r in rows + poses)
+        (tmp / "README.md").write_text(report(rows, worst, title, command, poses))
+        plots.save(plots.robustness_figure(worst, title), tmp / "robustness.png")
     held = sum(robustness.holds(r) for r in rows)
     print(f"wrote {out}/README.md, results.csv, robustness.png: {held}/{len(rows)} runs hold "
           f"(worst MAXE {max(r['maxe_rad'] for r in rows):.4f} rad, worst slip {max(r['slip_s'] for r in rows) * 1e3:.0f} ms; "

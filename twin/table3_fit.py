@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from twin.validation import table3
-from twin.cli import Parser, atomic_file, run_main
+from twin.cli import Parser, run_main
+from twin.output import atomic_dir, claim_folder
 from twin.errors import InputError
 from twin.validation.table3 import PAPER_TABLE_III, PROFILES
 from twin.runfolder import csvio
 
-OWN_FILES = ("README.md", "table3_fit.json")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,10 +39,7 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("--repeats and --workers must be at least 1")
     if any(not np.isfinite(f) or f < 0 for f in a.friction_mnm):
         raise InputError("--friction-mnm: every candidate must be a non-negative number")
-    out = Path(a.out)
-    if out.exists() and (not out.is_dir() or any(f.name not in OWN_FILES and not f.name.startswith(".") for f in out.iterdir())):
-        raise InputError(f"--out {out}: holds files this command did not write; choose a new folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_folder(a.out)  # before the fit: a folder of the user's is refused, not replaced
     t0 = time.perf_counter()
     print(f"fitting Coulomb friction to Table III's pitch rows: {len(a.friction_mnm)} candidates x {a.repeats} runs x 2 profiles")
 
@@ -67,13 +64,13 @@ def main(argv: list[str] | None = None) -> int:
               f"Ensemble average of {a.repeats} runs per profile; cogging {table3.COGGING_N_M * 1e3:g} mN m and encoder noise "
               f"{table3.ENCODER_NOISE_RAD * 1e3:g} mrad rms (assumptions, twin/validation/table3.py), every other parameter as shipped.", "",
               "\n".join(lines), "", "## The scan", "", "\n".join(scan)]
-    with atomic_file(out / "README.md") as f:
-        f.write("\n".join(readme) + "\n")
-    csvio.write_json(out / "table3_fit.json", {
-        "friction_n_m": result["friction_n_m"], "repeats": a.repeats,
-        "scan": [{"friction_n_m": r["friction_n_m"], "misfit": r["misfit"]} for r in result["scan"]],
-        "rows": {f"{w}_{ax}": {"role": "fitted" if (w, ax) in table3.FIT_ROWS else "predicted", "twin": rows[(w, ax)],
-                               "paper": PAPER_TABLE_III[(w, ax)]} for w, ax in PROFILES}})
+    with atomic_dir(out) as tmp:
+        (tmp / "README.md").write_text("\n".join(readme) + "\n")
+        csvio.write_json(tmp / "table3_fit.json", {
+            "friction_n_m": result["friction_n_m"], "repeats": a.repeats,
+            "scan": [{"friction_n_m": r["friction_n_m"], "misfit": r["misfit"]} for r in result["scan"]],
+            "rows": {f"{w}_{ax}": {"role": "fitted" if (w, ax) in table3.FIT_ROWS else "predicted", "twin": rows[(w, ax)],
+                                   "paper": PAPER_TABLE_III[(w, ax)]} for w, ax in PROFILES}})
     print("\n".join(lines))
     print(f"fitted friction {result['friction_n_m'] * 1e3:.2f} mN m; wrote {out / 'README.md'} and {out / 'table3_fit.json'} in {wall:.0f} s")
     return 0

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from twin.cli import EXIT_BAD_INPUT, Parser
+from twin.output import check_file
 from twin.errors import InputError
 
 DEFAULT_WEB_PORT = 9090  # rerun's own defaults
@@ -77,6 +78,8 @@ def check_viewer_args(args: argparse.Namespace) -> None:
         raise InputError("--web-port and --grpc-port must differ")
     if args.rrd and Path(args.rrd).is_dir():
         raise InputError(f"--rrd {args.rrd}: is a folder, expected a file name")
+    if args.rrd:
+        check_file(args.rrd)  # a file of the user's there is refused now, not after the run (twin/output.py)
     # Without a display the native viewer exits at once and the SDK would wait
     # for it to connect: say so now, before any work.
     if args.spawn and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

@@ -67,7 +67,9 @@ from typing import Any
 import numpy as np
 
 from twin import extras
-from twin.cli import Parser, atomic_file, release_claims
+from twin import output
+from twin.cli import Parser, Terminated, interrupted_exit
+from twin.output import atomic_file
 from twin.errors import InputError
 from twin.params import default_path, read_toml
 from twin.runfolder import csvio, layout
@@ -314,16 +316,21 @@ def mcap_path(root: Path, index: int) -> Path:
 def build_run(root: str, run: dict[str, Any], csv: bool = False, export: str | None = None) -> dict[str, Any]:
     """Make one run folder and its Parquet files (in a worker process), and its MCAP file with export="mcap".
     Returns the run with its wall time."""
+    root_p = Path(root)
+    with output.building(root_p):  # in a worker process too: the dataset's files are its own
+        return _build_run(root_p, run, csv, export)
+
+
+def _build_run(root_p: Path, run: dict[str, Any], csv: bool, export: str | None) -> dict[str, Any]:
     from twin.sim import runner
     from twin.sim.rigparams import load_params
 
-    root_p = Path(root)
     t0 = time.perf_counter()
     opts = runner.RunOptions(run["wave"], run["axis"], run["seed"], run["duration_s"])
     try:
         result = runner.execute(opts, run_params(run, load_params(axes=(run["axis"],))), run_folder(root_p, run["index"]), csv=csv)
     finally:
-        release_claims()  # a failed run holds its folder no longer than it runs
+        output.release_claims()  # a failed run holds its folder no longer than it runs
     s, pose = result.imu_samples, result.pose
     if s is None:  # a streamed (long) run keeps no rows in memory; it wrote its CSV files
         pieces_from_folder(root_p, run)
@@ -405,7 +412,7 @@ def execute(executor: str, workers: int, root: Path, todo: list[dict[str, Any]],
             pool.shutdown(wait=False, cancel_futures=True)
             workers_left = multiprocessing.active_children()
             for worker in workers_left:
-                worker.terminate()  # its partial run folder is removed by the next build (twin.cli)
+                worker.terminate()  # its partial run folder is removed by the next build (twin/output.py)
             for worker in workers_left:
                 worker.join(5.0)
             raise
@@ -468,7 +475,7 @@ def _remove_if_empty(root: Path, keep_root: bool) -> None:
     if built_runs(root):
         return
     (root / "dataset.json").unlink(missing_ok=True)
-    for leftover in (root / "runs").glob(".run_*"):  # twin.cli's .NAME.lock and .NAME.PID.xxx.partial of the runs stopped
+    for leftover in (root / "runs").glob(".run_*"):  # twin/output.py's .NAME.lock and .NAME.PID.xxx.partial of the runs stopped
         if leftover.is_dir() and leftover.name.endswith(".partial"):
             shutil.rmtree(leftover, ignore_errors=True)
         elif leftover.name.endswith(".lock"):
@@ -503,18 +510,21 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     cfg = load_config(args.config)
     root = Path(args.out)
-    check_root(root, cfg)
     fresh = not root.exists()
+    output.hold(root)  # one build of a folder at a time
+    check_root(root, cfg)
     first = fresh or not any(root.iterdir())  # a first build, into a new or empty folder
     try:
-        return _build(args, cfg, root)
-    except KeyboardInterrupt:
+        with output.building(root):  # its files are the dataset's own (check_root), not single outputs
+            return _build(args, cfg, root)
+    except KeyboardInterrupt as e:
         if first:
             _remove_if_empty(root, keep_root=not fresh)
         n = sum(complete(root, i) for i in range(args.runs)) if root.exists() else 0
-        print(f"interrupted: {n} of {args.runs} runs are complete in {root} and kept; the same command goes on from there"
-              if n else "interrupted before any run was complete; nothing was kept", file=sys.stderr)
-        return 130
+        how = "terminated" if isinstance(e, Terminated) else "interrupted"
+        print(f"{how}: {n} of {args.runs} runs are complete in {root} and kept; the same command goes on from there"
+              if n else f"{how} before any run was complete; nothing was kept", file=sys.stderr)
+        return interrupted_exit(e)
     except BaseException:
         if first:  # a failed first build (e.g. a configuration no run accepts) leaves nothing behind
             _remove_if_empty(root, keep_root=not fresh)

@@ -15,6 +15,7 @@ import numpy as np
 
 from twin.data import filters
 from twin.cli import Parser
+from twin.output import claim_file
 from twin.errors import InputError
 from twin.runfolder.runs import read_meta
 
@@ -137,6 +138,8 @@ def main(argv=None) -> int:
     ev.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = parser.parse_args(argv)
     root = Path(args.dir)
+    if args.json:
+        claim_file(args.json)  # before the evaluation: a file of the user's there is refused
     runs = dataset_runs(root, args.split)
     by_wave: dict[str, dict[str, list]] = {}
     t0 = time.perf_counter()

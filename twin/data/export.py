@@ -5,7 +5,8 @@
 
 Twin runs and hardware run folders alike: what a folder lacks (a hardware
 run's ground truth, the IMU of a run without one) is left out of the file,
-and the command says so. An existing output file is never replaced.
+and the command says so. An existing file is replaced only when it is the one twin wrote
+there, byte for byte (twin/output.py); a file of the user's never is.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from twin.runfolder import layout, rundata
-from twin.cli import Parser, atomic_file
+from twin.cli import Parser
+from twin.output import atomic_file, claim_file
 from twin.errors import InputError
 
 FORMATS = ("mcap", "mat")
@@ -155,14 +157,6 @@ def check_format(fmt: str) -> str:
     return fmt
 
 
-def check_new_file(out: Path) -> Path:
-    if out.exists() or out.is_symlink():
-        raise InputError(f"{out}: exists; it is never replaced: choose another --out, or move it away yourself")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
-    return out
-
-
 def write(content: RunContent, fmt: str, out: str | Path, progress=None) -> dict[str, int]:
     """Write content as fmt to out (a temporary sibling renamed into place); returns what was written (messages or rows per part).
 
@@ -179,9 +173,9 @@ def write(content: RunContent, fmt: str, out: str | Path, progress=None) -> dict
 
 
 def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progress=None) -> tuple[Path, RunContent, dict[str, int]]:
-    """The library form of the command: export a run folder; refuses an existing output. Returns (out, content, counts)."""
+    """The library form of the command: export a run folder (twin/output.py's rule for `out`). Returns (out, content, counts)."""
     check_format(fmt)
-    out = check_new_file(Path(out) if out is not None else default_out(run_dir, fmt))
+    out = claim_file(Path(out) if out is not None else default_out(run_dir, fmt), inputs=(run_dir,))  # before it is read
     content = read_folder(run_dir)
     return out, content, write(content, fmt, out, progress)
 
@@ -190,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("run", help="a run folder (python -m twin.run, a capture or an imported log)")
     parser.add_argument("--to", required=True, help="mcap (ROS 2 messages) or mat (MATLAB v5 struct)")
-    parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); never replaced")
+    parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); a file of the user's is never replaced")
     args = parser.parse_args(argv)
     tty = sys.stderr.isatty()
     show = (lambda done: print(f"\r  twin.export: {done:4.0%}", end="", file=sys.stderr, flush=True)) if tty else None

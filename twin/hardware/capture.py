@@ -48,7 +48,8 @@ import numpy as np
 from twin.sensor import imu_config
 from twin.runfolder import hwrun, runs
 from twin.hardware import protocol as P
-from twin.cli import Parser, check_out, seed as seed_arg
+from twin.cli import Parser, seed as seed_arg
+from twin.output import claim_folder
 from twin.errors import InputError
 from twin.hardware.link import DEFAULT_RETRIES, DEFAULT_TIMEOUT_S, DeviceClient, DeviceRefused, LinkError, open_port
 from twin.hardware.capfile import DIR_RX, DIR_TX, DamagedSpan, RawWriter, read_capture
@@ -316,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     from twin.sea.ship import check_axis
 
     check_axis(a.axis)
-    out = check_out(a.out)  # before the port is touched
+    out = claim_folder(a.out, inputs=(a.from_raw,))  # before the port is touched
     prof = _load_profile(a)
     imu_config.load_imu(a.imu_params)  # refuse a bad file before touching the port
     if a.from_raw is not None:

@@ -32,7 +32,8 @@ import numpy as np
 
 from twin.sensor import imu_config
 from twin.runfolder import hwrun, runs
-from twin.cli import Parser, check_out, seed as seed_arg
+from twin.cli import Parser, seed as seed_arg
+from twin.output import claim_folder
 from twin.csvread import read_rows
 from twin.errors import InputError
 from twin.runfolder.runs import TRACE_COLUMNS
@@ -246,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if a.out is None:
         raise InputError("--out DIR is required (or --list)")
-    check_out(a.out)  # before the log is read
+    claim_folder(a.out, inputs=(a.log,))  # before the log is read
     from twin.sea.ship import check_axis
 
     check_axis(a.axis)

@@ -221,7 +221,7 @@ def _build(source: Path, include_dirs: tuple[Path, ...] = (), depends: tuple[Pat
 
 
 def _umask() -> int:
-    from twin.cli import _umask as umask
+    from twin.output import _umask as umask
 
     return umask()
 

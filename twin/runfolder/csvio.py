@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.cli import atomic_file
+from twin.output import atomic_file
 from twin.sea.profile import MotionProfile
 
 

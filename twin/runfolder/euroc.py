@@ -18,7 +18,7 @@ from twin.sensor import imu, imu_config
 from twin.sensor.imu_config import STANDARD_GRAVITY_M_S2, ImuParams, accel_scale_m_s2, gyro_scale_rad_s
 from twin.runfolder import csvio
 from twin.runfolder.layout import GROUNDTRUTH_DIR, IMU_DIR
-from twin.cli import atomic_file
+from twin.output import atomic_file
 
 GROUNDTRUTH_HEADER = (
     "#timestamp,p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z [],"

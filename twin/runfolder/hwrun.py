@@ -7,7 +7,7 @@
     RUN/telemetry.csv      a capture's decoded frames, field by field (captures only)
     RUN/mav0/imu0/data.csv, raw.csv, sensor.yaml   the MAX21100's samples, EuRoC layout
 
-Written into a temporary sibling and renamed when complete (twin.cli.atomic_dir).
+Written into a temporary sibling and renamed when complete (twin.output.atomic_dir).
 
 meta.json names the run's time base (twin/runfolder/runs.py): a capture's is the device's
 cycle counter (``capture.clock.time_base: "device_cycles"``, twin.capture), an
@@ -28,7 +28,7 @@ from twin.sensor import imu_config
 
 from twin.runfolder import euroc
 from twin.runfolder import csvio
-from twin.cli import atomic_dir, atomic_file
+from twin.output import atomic_dir, atomic_file
 from twin.runfolder.runs import TRACE_COLUMNS
 
 IMU_DIR = Path("mav0/imu0")

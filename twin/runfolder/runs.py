@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from twin.runfolder import csvio
-from twin.cli import atomic_dir
+from twin.output import atomic_dir
 from twin import shipped
 from twin.runfolder.layout import (  # noqa: F401 - the contract's names, read from here by the writers and the tests
     GROUNDTRUTH_DATA, GROUNDTRUTH_DIR, IMU_DATA, IMU_DIR, IMU_RAW, IMU_SENSOR_YAML, TRACE_COLUMNS)

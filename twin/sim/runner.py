@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.cli import atomic_dir, check_out, check_space
+from twin.output import atomic_dir, check_space, claim_folder
 from twin.errors import InputError
 from twin.params import as_dict
 from twin.rig import loop, plant
@@ -194,7 +194,7 @@ def execute(opts: RunOptions, params: Params, out: str | Path | None = None, csv
         raise InputError(f"--controller firmware runs in one piece (the firmware holds the whole table): "
                          f"no --stream, and at most {stream.STREAM_ABOVE_S:g} s")
     name = Path(opts.profile).stem if opts.profile not in NAMED_PROFILES else opts.profile
-    out = check_out(Path(out) if out else Path("runs") / f"{name}_{opts.axis}_s{opts.seed}")  # before any work
+    out = claim_folder(Path(out) if out else Path("runs") / f"{name}_{opts.axis}_s{opts.seed}")  # before any work
     check_space(out, runs.run_bytes(source.duration_s, opts.trace_rate_hz, not opts.no_imu), f"a {source.duration_s:g} s run")
     check_table(opts, params, source)
     if on_start is not None:

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.runfolder import csvio, runs
-from twin.cli import atomic_dir
+from twin.output import atomic_dir
 from twin.runfolder.layout import GROUNDTRUTH_DATA, IMU_DATA, IMU_RAW, TRACE_COLUMNS
 from twin.runfolder.rundata import _read_named, _read_positional
 

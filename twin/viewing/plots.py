@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from twin import extras
-from twin.cli import atomic_file
+from twin.output import atomic_file
 
 matplotlib = extras.require("matplotlib", "drawing a figure")
 matplotlib.use("Agg")

@@ -48,6 +48,7 @@ import rerun as rr
 
 from twin.runfolder import rundata
 from twin.errors import InputError
+from twin.output import atomic_path
 from twin.viewing.blueprints import blueprint_for
 from twin.viewing.entities import AXIS_NAMES, DIFFERENCE, time_column
 from twin.viewing.rig3d import log_rig, rig_model
@@ -337,23 +338,12 @@ def write_rrd(path: str | Path, runs: Sequence[rundata.RunData], labels: Sequenc
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"{path}: cannot make folder {path.parent} ({e.strerror or e})") from None
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    # mkstemp makes the file 0600; give it the mode a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    try:
+    with atomic_path(path) as tmp:  # twin/output.py: a file of the user's there is refused, ours replaced
         rec = _recording(" vs ".join(labels))
-        rec.save(tmp, default_blueprint=blueprint_for(labels))
+        rec.save(str(tmp), default_blueprint=blueprint_for(labels))
         counts = log_runs(rec, runs, labels, offsets_s)
         rec.flush(timeout_sec=60.0)
         rec.disconnect()  # closes the file and writes its footer
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
     return counts
 
 
