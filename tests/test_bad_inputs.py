@@ -173,6 +173,19 @@ def test_upload_refuses_controller_settings_the_link_does_not_carry(in_tmp, caps
             "not sent over the link")
 
 
+@pytest.mark.parametrize("key, value", [("hand_on_waits", "true"), ("friction_n_m", "0.002")])
+def test_upload_and_the_virtual_device_share_one_rule_for_controller_files(in_tmp, capsys, key, value):
+    """Issue 29, item 6: they are the same device, so a controller file one refuses the other refuses, in the same words."""
+    from twin.hardware.upload import main as upload
+    from twin.hardware.virtual_device import main as virtual_device
+
+    path = str(edited("controller", in_tmp, key, value))
+    by_upload = refused(capsys, upload, ["--port", "/dev/no-such-port", "--profile", "regular", "--controller-params", path])
+    by_device = refused(capsys, virtual_device, ["--controller-params", path, "--exit-after", "1", "--quiet"])
+    assert by_upload.split(": error: ", 1)[1] == by_device.split(": error: ", 1)[1]
+    assert "not sent over the link" in by_device
+
+
 def test_compensation_is_converted_with_the_motors_torque_and_checked(in_tmp, capsys):
     from twin.rig import plant
     from twin.rig.controller import load_controller
@@ -185,7 +198,7 @@ def test_compensation_is_converted_with_the_motors_torque_and_checked(in_tmp, ca
     assert p.friction_ff == pytest.approx(0.002 / per_unit, rel=1e-12) and p.cogging_ff == 0.0 and p.cogging_ff_poles == 264.0
     with pytest.raises(InputError, match="torque per command"):
         load_controller(fed, command_limit=2.0)
-    with pytest.raises(InputError, match="'cogging_n_m' must be >= 0"):
+    with pytest.raises(InputError, match="'cogging_n_m': must be >= 0"):
         load_controller(edited("controller", in_tmp, "cogging_n_m", "-0.001"), torque_per_command_n_m=0.18)
     refused(capsys, twin_run, ["--controller-params", str(edited("controller", in_tmp, "cogging_poles", "2.5")), "--out", "r"],
             "cogging_poles")
@@ -226,7 +239,13 @@ def test_compare_refuses_a_trace_whose_time_goes_back(in_tmp, capsys):
 
 @pytest.mark.parametrize("loop", [[], ["--python-loop"], ["--stream"]])
 def test_a_diverged_simulation_is_an_error_not_a_run(in_tmp, capsys, loop):
-    motor = edited("motor", in_tmp, "inductance_h", "1e-300")
+    # Inside every bound of motor.toml's keys (issue 29), yet stiff for the 0.1 ms step: the mechanical pole
+    # K^2 / (L J) = 100 / (1e-3 * 3e-5) = 3.3e9 1/s^2 (5.8e4 rad/s) diverges MuJoCo's Euler step.
+    motor = edited("motor", in_tmp, "inductance_h", "1e-3")
+    for key, value in (("torque_constant_n_m_a", "10.0"), ("rotor_inertia_kg_m2", "3e-5"), ("resistance_ohm", "1.0")):
+        text = motor.read_text()
+        line = next(x for x in text.splitlines() if x.split("=")[0].strip() == key)
+        motor.write_text(text.replace(line, f"{key} = {value}"))
     refused(capsys, twin_run, ["--duration", "1", "--quiet", "--motor-params", str(motor), "--out", "r", *loop],
             "simulation diverged")
     assert sorted(p.name for p in in_tmp.iterdir()) == [motor.name]  # no run folder, no MUJOCO_LOG.TXT
@@ -435,3 +454,155 @@ def test_no_compiler_for_the_firmware_says_what_runs_without_one(tmp_path):
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and "build _fastloop.c: install one (e.g. apt-get install gcc); running the Python loop" \
         in res.stderr
+
+
+# ---- issue 29, item 5: a port that streams bytes but never a frame ---------------------------------
+
+def test_capture_of_a_port_streaming_noise_ends_by_itself_and_says_so(tmp_path):
+    """Bytes that never make a valid frame are silence to --idle-timeout (before, they kept it from ever firing)."""
+    import threading
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    rng = np.random.default_rng(29)  # seeded noise: the same bytes every run
+    stop = threading.Event()
+
+    def feed():
+        while not stop.is_set():
+            try:
+                os.write(master, rng.integers(0, 256, 512, dtype=np.uint8).tobytes())
+            except OSError:
+                return
+            time.sleep(0.01)
+
+    threading.Thread(target=feed, daemon=True).start()
+    try:
+        t0 = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "twin.capture", "--port", os.ttyname(slave), "--out", "c",
+                            "--idle-timeout", "1", "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        wall_s = time.monotonic() - t0
+    finally:
+        stop.set()
+        os.close(master)
+        os.close(slave)
+    assert r.returncode == 3 and "Traceback" not in r.stderr, r.stderr
+    assert wall_s < 60
+    line = [x for x in r.stderr.splitlines() if "went silent" in x]
+    assert len(line) == 1 and "bytes and" in line[0] and "no valid frame for 1 s" in line[0], r.stderr
+    assert (tmp_path / "c" / "raw.cap").is_file()  # the bytes received are kept
+
+
+def _census_29():
+    sys.path.insert(0, str(REPO / "tools"))
+    try:
+        import bad_input_census
+    finally:
+        sys.path.pop(0)
+    return bad_input_census, [c for c in bad_input_census.cases(REPO) if c[0].startswith("29 ")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", range(len(_census_29()[1])), ids=[c[0][3:] for c in _census_29()[1]])
+def test_every_bad_value_of_issue_29_is_refused_with_one_line(case):
+    """Issue 29's census cases (tools/bad_input_census.py), each as a user meets it: the API's bad values give
+    InputError's one line and exit 2, export refuses a run folder that is not whole, capture of noise ends."""
+    census, cases = _census_29()
+    name, setup, argv, expect, *say = cases[case]
+    assert census.outcome(REPO, setup, argv, expect, *say, limit_s=120) == ("refused" if expect == "refuse" else "done"), name
+
+
+# ---- issue 29, item 3: a run that leaves the rig's envelope ----------------------------------------
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_rotor_driven_past_the_encoders_one_turn_is_an_error_not_a_run(fast):
+    """A table that ramps to 3.5 rad takes the rotor past +-pi, where the AS5048A's reading wraps by 2 pi
+    (its datasheet: one turn, 14 bits): from there the controller pushes the wrong way. The loop says so."""
+    from twin.errors import LeftEnvelope
+    from twin.rig import loop, plant
+    from twin.rig.controller import SequenceController
+    from twin.rig.encoder import Encoder
+    from twin.sim.rigparams import load_params
+
+    p = load_params(sea=False)
+    table = np.concatenate([np.linspace(0.0, 3.5, 300), np.full(100, 3.5)])  # 10 ms steps: 1.2 rad/s, then held
+    controller = SequenceController(p.run_controller(), table)
+    encoder = Encoder(p.encoder, np.random.default_rng(0))
+    with pytest.raises(LeftEnvelope, match=r"past the AS5048A's one turn"):
+        loop.run_loop(plant.build_model("pitch", p.motor, p.mount), controller, encoder, p.motor, fast=fast)
+
+
+def test_the_envelope_check_passes_a_rotor_that_stays_inside_it():
+    from twin.errors import LeftEnvelope
+    from twin.rig import loop
+
+    rows = np.zeros((5, 7))
+    rows[:, 4] = [0.0, 1.0, 3.0, -3.1, 0.5]
+    loop.check_envelope(rows)  # inside +-pi
+    chirp = rows.copy()
+    chirp[:, 1] = np.nan  # no target: the open-loop chirp, where no controller reads the encoder
+    chirp[:, 4] = 10.0
+    loop.check_envelope(chirp)
+    chirp[2, 5] = np.nan
+    with pytest.raises(LeftEnvelope, match="not finite"):
+        loop.check_envelope(chirp)
+
+
+# ---- issue 29, item 4: run folders that are not whole ----------------------------------------------
+
+@pytest.fixture(scope="module")
+def whole_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "r"
+    r = subprocess.run([sys.executable, "-m", "twin.run", "--duration", "1", "--quiet", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _spoiled(whole_run, tmp_path, how):
+    import shutil
+
+    run = tmp_path / "r"
+    shutil.copytree(whole_run, run)
+    trace = run / "trace.csv"
+    lines = trace.read_bytes().splitlines(keepends=True)
+    if how == "cut":  # the writer stopped mid-line: the last row reads "...,0." as if whole
+        trace.write_bytes(b"".join(lines)[:-7])
+    elif how == "short":  # whole lines, but fewer than meta.json's cycles say
+        trace.write_bytes(b"".join(lines[:-50]))
+    elif how == "header":
+        trace.write_bytes(lines[0])
+    elif how == "nan":
+        cells = lines[100].split(b",")
+        lines[100] = b",".join(cells[:5] + [b"nan"] + cells[6:])
+        trace.write_bytes(b"".join(lines))
+    return run
+
+
+@pytest.mark.parametrize("how, say", [("cut", "last line is cut"), ("short", "rows where meta.json's cycles"),
+                                      ("header", "a header and no rows"), ("nan", "at line 101")])
+def test_export_refuses_a_run_folder_that_is_not_whole(whole_run, tmp_path, capsys, how, say):
+    from twin.data.export import main as export
+
+    run = _spoiled(whole_run, tmp_path, how)
+    refused(capsys, export, [str(run), "--to", "mcap"], say)
+    assert not (tmp_path / "r.mcap").exists()
+
+
+@pytest.mark.parametrize("how", ["cut", "short"])
+def test_export_partial_writes_what_is_there_and_marks_it(whole_run, tmp_path, how):
+    from mcap.reader import make_reader
+    from scipy.io import loadmat
+
+    from twin.data import export
+    from twin.runfolder.rundata import expected_trace_rows
+
+    run = _spoiled(whole_run, tmp_path, how)
+    out, content, counts = export.export(run, "mcap", tmp_path / "x.mcap", allow_partial=True)
+    rows = len(content.trace["time_s"])
+    assert counts["/rotor/joint_states"] == rows < expected_trace_rows(content.meta) and content.partial
+    with open(out, "rb") as f:
+        metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert "trace.csv" in metadata["twin.partial"]["reasons"]
+    out, content, _ = export.export(run, "mat", tmp_path / "x.mat", allow_partial=True)
+    assert "trace.csv" in str(loadmat(out)["run"]["partial"][0, 0][0])

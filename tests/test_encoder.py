@@ -99,7 +99,7 @@ def test_bad_parameters_and_generator(tmp_path, params):
         Encoder(params, 42)
     path = tmp_path / "encoder.toml"
     path.write_text("[encoder]\nbits = 14\nnoise_rms_rad = -1.0\ninl_amplitude_rad = 0.0\ninl_phase_rad = 0.0\n")
-    with pytest.raises(InputError, match="negative"):
+    with pytest.raises(InputError, match="noise_rms_rad.: must be >= 0"):
         load_encoder(path)
     path.write_text("[encoder]\nbits = 14\n")
     with pytest.raises(InputError, match="missing key"):

@@ -68,7 +68,10 @@ def test_the_firmware_controller_refuses_what_the_firmware_refuses():
     import dataclasses
 
     params = load_params().run_controller()
-    bad = dataclasses.replace(params, speeds_rad_s=params.speeds_rad_s[::-1])  # sc_check_params: strictly increasing
+    with pytest.raises(InputError, match="strictly increasing"):  # the Python rule (ControllerParams.check) ...
+        dataclasses.replace(params, speeds_rad_s=params.speeds_rad_s[::-1])
+    bad = dataclasses.replace(params)
+    object.__setattr__(bad, "speeds_rad_s", params.speeds_rad_s[::-1])  # ... and, past it, the C one agrees
     with pytest.raises(InputError, match="sc_check_params"):
         FirmwareController(bad, np.zeros(10))
 

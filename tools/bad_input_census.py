@@ -1,4 +1,4 @@
-"""Run the bad inputs of issue 18 (and the outputs of issue 28) against a checkout and count the outcomes (developer script).
+"""Run the bad inputs of issue 18 (the outputs of issue 28, the values of issue 29) against a checkout and count the outcomes (developer script).
 
     python tools/bad_input_census.py                      # this checkout
     python tools/bad_input_census.py --repo /tmp/old      # another revision's checkout, for before/after
@@ -18,7 +18,9 @@ The cases follow issue 18's numbered items (the item is the case name's
 first number); the cases numbered 28 are issue 28's, every command that
 writes against a place holding the user's files, and two commands racing for
 one new output ("race": one must write it and the other be refused, with one
-line). Prints one line per case and the counts.
+line); the cases numbered 29 are issue 29's bad values through the Python API,
+run folders that are not whole, and a capture of a port that streams noise.
+Prints one line per case and the counts.
 """
 
 from __future__ import annotations
@@ -137,6 +139,7 @@ def cases(repo: Path):
     yield "11 run Ctrl-C while importing", files(), ["-m", "twin.run", "--quiet", "--out", "r", "#SIGINT 0.2"], "refuse"
     yield "12 run --duration 1e7", files(), ["-m", "twin.run", "--quiet", "--duration", "1e7", "--out", "r"], "refuse"
     yield from output_cases(repo, files, run_folder, both)
+    yield from value_cases(repo, files, run_folder, both)
 
 
 def output_cases(repo: Path, files, run_folder, both):
@@ -195,6 +198,77 @@ def output_cases(repo: Path, files, run_folder, both):
     yield "28 export: two racing for one new file", run_folder("r"), ["-m", "twin.export", "r", "--to", "mcap", "--out", "x.mcap", "#RACE"], "race"
     yield "28 profile: two racing for one new CSV", files(), \
         ["-m", "twin.profile", "--duration", "20000", "--out", "p.csv", "#RACE"], "race"
+
+
+def _api(body: str) -> list[str]:
+    """python -c running `body` (an expression of twin's Python API, p the shipped Params) as a command would."""
+    return ["-c", "import sys, dataclasses as dc, numpy as np, twin; from twin.cli import run_main; p = twin.load_params(); "
+                  f"sys.exit(run_main(lambda a: ({body}) and 0))"]
+
+
+def _replaced(part: str, **values) -> str:
+    """The API expression of a run of p with one part's fields replaced."""
+    fields = ", ".join(f"{k}={v}" for k, v in values.items())
+    return f"twin.simulate(duration_s=0.5, params=dc.replace(p, {part}=dc.replace(p.{part}, {fields})))"
+
+
+_NOISE_CAPTURE = (  # a pseudo-terminal that streams seeded random bytes, never a frame, into twin.capture
+    "import os, sys, threading, time, tty, numpy as np; from twin.cli import run_main; from twin.hardware.capture import main; "
+    "m, s = os.openpty(); tty.setraw(s); rng = np.random.default_rng(29); "
+    "feed = lambda: [os.write(m, rng.integers(0, 256, 512, dtype=np.uint8).tobytes()) or time.sleep(0.01) for _ in iter(int, 1)]; "
+    "threading.Thread(target=feed, daemon=True).start(); "
+    "sys.exit(run_main(main, ['--port', os.ttyname(s), '--out', 'c', '--idle-timeout', '1', '--quiet']))")
+
+
+def value_cases(repo: Path, files, run_folder, both):
+    """Issue 29: bad values through the Python API (each must raise InputError: one line, exit 2), run folders that
+    are not whole for twin.export, and a port that streams bytes but never a frame for twin.capture (it must end)."""
+    for name, body, say in [
+        ("NaN Coulomb friction", _replaced("motor", coulomb_friction_n_m="float('nan')"), "coulomb_friction_n_m"),
+        ("negative friction", _replaced("motor", coulomb_friction_n_m="-1e-3"), "coulomb_friction_n_m"),
+        ("friction 1e30", _replaced("motor", coulomb_friction_n_m="1e30"), "coulomb_friction_n_m"),
+        ("hand_on_waits='yes'", _replaced("controller", hand_on_waits="'yes'"), "hand_on_waits"),
+        ("cogging_poles=2.5", _replaced("motor", cogging_poles="2.5"), "cogging_poles"),
+        ("one-entry kp_per_rad", _replaced("controller", kp_per_rad="(13.5,)"), "kp_per_rad"),
+        ("control_period_s=1e-3", _replaced("controller", control_period_s="1e-3"), "control_period_s"),
+        ("step_period_s=0", _replaced("controller", step_period_s="0.0"), "step_period_s"),
+        ("NaN feedforward", _replaced("controller", friction_ff="float('nan')"), "friction_ff"),
+        ("feedforward 1e6", _replaced("controller", friction_ff="1e6"), "friction_ff"),
+        ("zero gains", _replaced("controller", mu1="0.0", mu2="0.0"), "mu1"),
+        ("cogging_phase_rad=1e300", _replaced("motor", cogging_phase_rad="1e300"), "cogging_phase_rad"),
+        ("negative inertia", _replaced("motor", rotor_inertia_kg_m2="-4e-5"), "rotor_inertia_kg_m2"),
+        ("resistance_ohm=0", _replaced("motor", resistance_ohm="0.0"), "resistance_ohm"),
+        ("NaN encoder noise", _replaced("encoder", noise_rms_rad="float('nan')"), "noise_rms_rad"),
+        ("duration_s='5'", "twin.simulate(duration_s='5')", "duration"),
+        ("profile=None", "twin.simulate(profile=None)", "profile"),
+        ("profile=123", "twin.simulate(profile=123)", "profile"),
+        ("load_params(motor=123)", "twin.load_params(motor=123)", "motor"),
+        ("motor=None", "twin.simulate(params=dc.replace(p, motor=None))", "motor"),
+        ("run.write(123)", "twin.simulate(duration_s=0.5).write(123)", "write"),
+    ]:
+        yield f"29 API {name}", files(), _api(body), "refuse", say
+    yield "29 API numpy seed np.int64(3)", files(), _api("twin.simulate(duration_s=0.5, seed=np.int64(3)).metrics"), "done"
+    comp = files(**{"c.toml": (repo / "assets/params/controller.toml").read_text().replace("cogging_n_m = 0.0", "cogging_n_m = 0.001")
+                    .replace("cogging_poles = 264", "cogging_poles = 0")})
+    yield "29 run [compensation] cogging without poles", comp, [*RUN, "--controller-params", "c.toml", "--out", "r"], "refuse", "cogging_poles"
+
+    def spoil(how):
+        def setup(d: Path):
+            trace = d / "r" / "trace.csv"
+            lines = trace.read_bytes().splitlines(keepends=True)
+            if how == "cut":
+                trace.write_bytes(b"".join(lines)[:-7])
+            elif how == "header":
+                trace.write_bytes(lines[0])
+            else:  # one row's cells emptied
+                cells = lines[100].split(b",")
+                lines[100] = b",".join(cells[:1] + [b""] * (len(cells) - 1)) + b"\n"
+                trace.write_bytes(b"".join(lines))
+        return both(run_folder("r"), setup)
+
+    for how, say in (("cut", "last line is cut"), ("header", "no rows"), ("nan", "empty or not finite")):
+        yield f"29 export a trace.csv {how}", spoil(how), ["-m", "twin.export", "r", "--to", "mcap"], "refuse", say
+    yield "29 capture a port streaming noise, never a frame", files(), ["-c", _NOISE_CAPTURE], "done"
 
 
 def env(repo: Path) -> dict[str, str]:

@@ -13,6 +13,10 @@ class SimulationDiverged(InputError):
     """MuJoCo found the plant unstable (NaN, Inf or a huge acceleration): the parameters give no physical run."""
 
 
+class LeftEnvelope(SimulationDiverged):
+    """The rotor left the rig's envelope mid-run (past the encoder's one turn, or a NaN state): no run to keep."""
+
+
 class BrokenInstall(ImportError):
     """The Python environment cannot run twin (a MuJoCo of another major version unpacked over mujoco-core, ...).
 

@@ -7,12 +7,18 @@ TOML files carries its origin in a comment beside it.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
+import os
 import re
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TypeVar
+
+import numpy as np
 
 from twin import shipped
 from twin.errors import InputError
@@ -20,9 +26,16 @@ from twin.errors import InputError
 T = TypeVar("T")
 
 
+def path_arg(path: Any, what: str) -> Path:
+    """A path argument of the API (a str or os.PathLike), or the one line that says what it got instead."""
+    if isinstance(path, (str, os.PathLike)) and str(path):
+        return Path(path)
+    raise InputError(f"{what} must be a path (a str or pathlib.Path), got {path!r}")
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file, turning every failure into one InputError line."""
-    path = Path(path)
+    path = path_arg(path, "a parameter file")
     try:
         with path.open("rb") as f:
             return tomllib.load(f)
@@ -50,6 +63,39 @@ def default_path(name: str) -> Path:
     return shipped.asset(f"params/{name}.toml")
 
 
+# ---- the one validation of every parameter dataclass -------------------------------------------
+#
+# Each parameter dataclass calls validate(self) from its __post_init__, so a value made by a TOML loader,
+# by the command line or by dataclasses.replace in the Python API meets the same rules: the field types
+# (numpy scalars taken as the Python numbers they are), finiteness, then the class's own check(where) of
+# ranges and cross-field rules. A loader names the file and table (`where`) for the messages it causes.
+
+_WHERE: contextvars.ContextVar[str | None] = contextvars.ContextVar("twin_params_where", default=None)
+
+
+@contextlib.contextmanager
+def naming(where: str) -> Iterator[None]:
+    """Messages of the parameter objects made inside name `where` (a file and table) instead of their class."""
+    token = _WHERE.set(where)
+    try:
+        yield
+    finally:
+        _WHERE.reset(token)
+
+
+def validate(obj: Any) -> None:
+    """A parameter dataclass's fields converted to their declared types (or InputError), then its check(where)."""
+    where = _WHERE.get() or type(obj).__name__
+    for field in dataclasses.fields(obj):
+        value = getattr(obj, field.name)
+        converted = _convert(value, field.type, f"{where}: key '{field.name}'")
+        if converted is not value:
+            object.__setattr__(obj, field.name, converted)  # frozen: set once, while it is being made
+    check = getattr(obj, "check", None)
+    if check is not None:
+        check(where)
+
+
 def build(cls: type[T], table: dict[str, Any], where: str) -> T:
     """Make the frozen dataclass `cls` from a TOML table, checking every key.
 
@@ -72,34 +118,41 @@ def build(cls: type[T], table: dict[str, Any], where: str) -> T:
                 continue
             raise InputError(f"{where}: missing key '{name}'")
         values[name] = _convert(table[name], field.type, f"{where}: key '{name}'")
-    return cls(**values)
+    with naming(where):
+        return cls(**values)
 
 
 def _convert(value: Any, type_name: Any, where: str) -> Any:
+    """`value` as the field type `type_name` wants it (the same object when it already is), else InputError."""
     # Field types are strings under `from __future__ import annotations`.
     t = type_name if isinstance(type_name, str) else getattr(type_name, "__name__", str(type_name))
+    if t.endswith(" | None"):
+        return None if value is None else _convert(value, t[: -len(" | None")], where)
     if t == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise InputError(f"{where}: expected a number, got {value!r}")
         if not math.isfinite(value):
             raise InputError(f"{where}: must be finite, got {value!r}")
-        return float(value)
+        return value if type(value) is float else float(value)
     if t == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
             raise InputError(f"{where}: expected an integer, got {value!r}")
-        return value
+        return value if type(value) is int else int(value)
     if t == "bool":
-        if not isinstance(value, bool):
+        if not isinstance(value, (bool, np.bool_)):
             raise InputError(f"{where}: expected true or false, got {value!r}")
-        return value
+        return value if type(value) is bool else bool(value)
     if t == "str":
         if not isinstance(value, str):
             raise InputError(f"{where}: expected a string, got {value!r}")
         return value
     if t.startswith("tuple[float"):
-        if not isinstance(value, list) or not value:
-            raise InputError(f"{where}: expected a non-empty array of numbers")
-        return tuple(_convert(v, "float", where) for v in value)
+        if isinstance(value, np.ndarray):
+            value = value.tolist() if value.ndim == 1 else None
+        if not isinstance(value, (list, tuple)) or not value:
+            raise InputError(f"{where}: expected a non-empty array of numbers, got {value!r}")
+        items = tuple(_convert(v, "float", where) for v in value)
+        return value if type(value) is tuple and all(a is b for a, b in zip(items, value)) else items
     raise TypeError(f"unsupported parameter type {t} at {where}")
 
 
@@ -107,18 +160,16 @@ def load(cls: type[T], name: str, path: str | Path | None = None) -> T:
     """The [NAME] table of a parameter file (default assets/params/NAME.toml) as a frozen cls, checked.
 
     The one loader of the single-table parameter files (encoder, motor, mount,
-    imu): build() refuses unknown, missing and mistyped keys, then the
-    dataclass's own check(where) the values out of range. Every message names
-    the file and the table.
+    imu): build() refuses unknown and missing keys, and the dataclass, as it
+    is made (validate), mistyped values and values out of range. Every
+    message names the file and the table.
     """
-    path = Path(path) if path is not None else default_path(name)
+    path = path_arg(path, f"the {name} parameter file") if path is not None else default_path(name)
     where = f"{path} [{name}]"
     table = read_toml(path).get(name)
     if table is None:
         raise InputError(f"{path}: no [{name}] table")
-    params = build(cls, table, where)
-    params.check(where)
-    return params
+    return build(cls, table, where)  # checked as it is made (validate)
 
 
 def as_dict(obj: Any) -> dict[str, Any]:
@@ -137,3 +188,9 @@ def json_ready(x: Any) -> Any:
 def require_positive(value: float, where: str) -> None:
     if not value > 0:
         raise InputError(f"{where}: must be positive, got {value!r}")
+
+
+def require_range(value: float, lo: float, hi: float, where: str, origin: str, lo_open: bool = False) -> None:
+    """Refuse a value outside [lo, hi] ((lo, hi] with lo_open), naming the origin of the bounds."""
+    if (value <= lo if lo_open else value < lo) or value > hi:
+        raise InputError(f"{where}: must be {'>' if lo_open else '>='} {lo:g} and <= {hi:g} ({origin}), got {value!r}")

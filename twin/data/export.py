@@ -24,6 +24,7 @@ from twin.runfolder import layout, rundata
 from twin.cli import Parser
 from twin.output import atomic_file, claim_file
 from twin.errors import InputError
+from twin.params import path_arg
 
 FORMATS = ("mcap", "mat")
 SENSOR_YAML = layout.IMU_SENSOR_YAML
@@ -63,6 +64,7 @@ class RunContent:
     gt: np.ndarray | None
     sensor: dict[str, Any] | None
     sensor_text: str | None
+    partial: tuple[str, ...] = ()  # what the folder's files lack (read with allow_partial); the output says so
 
     def lacks(self) -> list[str]:
         """What the folder does not have, in words (for the command's report)."""
@@ -100,29 +102,32 @@ def _sensor(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     return sensor, text
 
 
-def read_folder(run_dir: str | Path) -> RunContent:
-    """Read a run folder for export, stamps as int64 (rundata.read_run checks that it is one)."""
-    checked = rundata.read_run(run_dir)  # InputError when not a run folder
+def read_folder(run_dir: str | Path, allow_partial: bool = False) -> RunContent:
+    """Read a run folder for export, stamps as int64 (rundata.read_run checks that it is one, and that its files
+    are whole; allow_partial: read as far as they go, RunContent.partial saying what is missing)."""
+    checked = rundata.read_run(run_dir, allow_partial)  # InputError when not a run folder, or not whole
     path = checked.path
-    trace = rundata._read_named(path / "trace.csv", rundata.TRACE_COLUMNS, required=("time_s",))
+    again: list[str] | None = [] if allow_partial else None  # the same files read again: read_run noted their cuts
+    trace = rundata._read_named(path / "trace.csv", rundata.TRACE_COLUMNS, required=("time_s",), partial=again,
+                                whole_columns=checked.source == "twin")
     profile = None
     if (path / "profile.csv").is_file():
         names = rundata._header(path / "profile.csv")
-        profile = rundata._csv_columns(path / "profile.csv", {n: "float64" for n in names})[1]
+        profile = rundata._csv_columns(path / "profile.csv", {n: "float64" for n in names}, partial=None)[1]
     imu_ts = imu_si = counts = None
     if (path / rundata.IMU_DATA).is_file():
-        imu_ts, imu_si = rundata._read_positional(path / rundata.IMU_DATA, 7)
+        imu_ts, imu_si = rundata._read_positional(path / rundata.IMU_DATA, 7, partial=again)
         if (path / rundata.IMU_RAW).is_file():
-            raw_ts, raw = rundata._read_positional(path / rundata.IMU_RAW, 7)
+            raw_ts, raw = rundata._read_positional(path / rundata.IMU_RAW, 7, partial=again)
             if not np.array_equal(raw_ts, imu_ts):
                 raise InputError(f"{path / rundata.IMU_RAW}: its timestamps are not data.csv's")
             counts = raw.astype(np.int16)
     gt_ts = gt = None
     if (path / rundata.GROUNDTRUTH_DATA).is_file():
-        gt_ts, gt = rundata._read_positional(path / rundata.GROUNDTRUTH_DATA, 17)
+        gt_ts, gt = rundata._read_positional(path / rundata.GROUNDTRUTH_DATA, 17, partial=again)
     sensor, sensor_text = _sensor(path)
     return RunContent(path, checked.meta, (path / "meta.json").read_text(), trace, profile, imu_ts, imu_si, counts, gt_ts, gt,
-                      sensor, sensor_text)
+                      sensor, sensor_text, checked.partial)
 
 
 def from_run_result(result) -> RunContent:
@@ -172,11 +177,17 @@ def write(content: RunContent, fmt: str, out: str | Path, progress=None) -> dict
             for part in ("trace", "imu", "groundtruth", "profile") if part in run}
 
 
-def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progress=None) -> tuple[Path, RunContent, dict[str, int]]:
-    """The library form of the command: export a run folder (twin/output.py's rule for `out`). Returns (out, content, counts)."""
+def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progress=None,
+           allow_partial: bool = False) -> tuple[Path, RunContent, dict[str, int]]:
+    """The library form of the command: export a run folder (twin/output.py's rule for `out`). Returns (out, content, counts).
+
+    A folder whose files are not whole is refused, or with allow_partial exported as far as they go, the output
+    marked partial (MCAP metadata "twin.partial", the .mat struct's `partial`)."""
     check_format(fmt)
-    out = claim_file(Path(out) if out is not None else default_out(run_dir, fmt), inputs=(run_dir,))  # before it is read
-    content = read_folder(run_dir)
+    run_dir = path_arg(run_dir, "export's run folder")
+    out = path_arg(out, "export's out") if out is not None else default_out(run_dir, fmt)
+    out = claim_file(out, inputs=(run_dir,))  # before it is read
+    content = read_folder(run_dir, allow_partial)
     return out, content, write(content, fmt, out, progress)
 
 
@@ -185,13 +196,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run", help="a run folder (python -m twin.run, a capture or an imported log)")
     parser.add_argument("--to", required=True, help="mcap (ROS 2 messages) or mat (MATLAB v5 struct)")
     parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); a file of the user's is never replaced")
+    parser.add_argument("--partial", action="store_true",
+                        help="export a run folder whose files are cut short as far as they go, the output marked partial")
     args = parser.parse_args(argv)
     tty = sys.stderr.isatty()
     show = (lambda done: print(f"\r  twin.export: {done:4.0%}", end="", file=sys.stderr, flush=True)) if tty else None
-    out, content, counts = export(args.run, args.to, args.out, show)
+    out, content, counts = export(args.run, args.to, args.out, show, allow_partial=args.partial)
     if tty and args.to == "mcap":
         print(file=sys.stderr)
     print(f"wrote {out}  (" + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")")
     if content.lacks():
         print(f"{content.path} has no {', '.join(content.lacks())}: left out of {out.name}")
+    for why in content.partial:
+        print(f"partial: {why}")
     return 0

@@ -85,6 +85,8 @@ def mat_struct(content) -> dict[str, Any]:
                               "b_w_RS_S_rad_s": g[:, 10:13], "b_a_RS_S_m_s2": g[:, 13:16]}
     if content.profile is not None:
         run["profile"] = {name: np.asarray(v, dtype=float) for name, v in content.profile.items()}
+    if content.partial:  # exported with --partial: what the run folder's files lack
+        run["partial"] = "\n".join(content.partial)
     return run
 
 

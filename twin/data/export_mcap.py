@@ -171,6 +171,8 @@ def write_mcap(content, f: IO[bytes], progress=None) -> dict[str, int]:
     schemas = {name: writer.register_msgdef(name, MSGDEFS[name]) for name in dict.fromkeys(s[1] for s in streams)}
     writer.add_metadata("twin.run", {"meta.json": content.meta_text, "sensor.yaml": content.sensor_text or "",
                                      "frames": f"{FRAME_WORLD}: world, z up, gravity along -z; {FRAME_SENSOR}: the IMU's axes"})
+    if content.partial:  # exported with --partial: a reader must see that the run is not whole
+        writer.add_metadata("twin.partial", {"reasons": "\n".join(content.partial)})
     counts = [0] * len(streams)
     total = sum(len(s[2]) for s in streams)
     hi = [0] * len(streams)

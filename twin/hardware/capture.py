@@ -14,9 +14,12 @@ folder (twin.runfolder.hwrun), and moved into it as raw.cap; meta.json lists eve
 fault seen.
 
 --duration counts device seconds (the tick counter), which on the rig are
-wall seconds; with the virtual device's --speed they pass faster. Without it,
-the capture ends when the profile ends (ST_DONE), on Ctrl-C, when the device
-goes silent, or when the port disconnects.
+wall seconds; with the virtual device's --speed they pass faster. A device
+whose ticks stall still ends it: after --duration plus --idle-timeout of wall
+time. Without it, the capture ends when the profile ends (ST_DONE), on
+Ctrl-C, when the device goes silent (no valid frame for --idle-timeout
+seconds: bytes that never decode into a frame are silence too, and the line
+says how many came), or when the port disconnects.
 
 --reconnect [SECONDS] (default 30): on a disconnect, wait for the same port
 path to come back (a loose cable, a board re-enumerating under its udev
@@ -245,7 +248,7 @@ def parse_args(argv):
     parser.add_argument("--seed", type=seed_arg, default=0, help="seed of a named irregular profile (default 0)")
     parser.add_argument("--raw", default=None, help="raw capture file (default OUT.cap beside the run folder)")
     parser.add_argument("--from-raw", default=None, help="convert this capture file instead of capturing")
-    parser.add_argument("--idle-timeout", type=float, default=5.0, help="end when nothing arrives for this many seconds (default 5)")
+    parser.add_argument("--idle-timeout", type=float, default=5.0, help="end when no valid frame arrives for this many seconds (default 5)")
     parser.add_argument("--reconnect", type=float, nargs="?", const=RECONNECT_DEFAULT_S, default=None, metavar="SECONDS",
                         help="on a disconnect, wait up to SECONDS (default %(const)g) for the port to come back, "
                              "and go on with the same run; without it a disconnect ends the capture")
@@ -345,6 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         return c
 
     client = connect(port)
+    wall_t0 = time.monotonic()
     progress = Progress(a.quiet)
     end, detail, started, code = "duration", "", False, 0
     retries_before = 0  # resends on the connections before this one
@@ -376,7 +380,9 @@ def main(argv: list[str] | None = None) -> int:
                 if not a.quiet:
                     print(f"\ncapture: the port went away ({detail}); waiting up to {a.reconnect:g} s for it",
                           file=sys.stderr, flush=True)
+                waited_from = time.monotonic()
                 back = wait_for_port(a.port, a.reconnect)
+                wall_t0 += time.monotonic() - waited_from  # the wall-clock bound counts connected time only
                 if back is None:
                     writer.note(reconnect={"event": "gave_up", "waited_s": a.reconnect})
                     detail += f"; the port did not come back within {a.reconnect:g} s"
@@ -396,8 +402,16 @@ def main(argv: list[str] | None = None) -> int:
             if stats.finished and not a.loop:
                 end = "finished"
                 break
-            if time.monotonic() - client.protocol.last_rx_monotonic > a.idle_timeout:
-                end, detail, code = "silent", f"nothing received for {a.idle_timeout:g} s", EXIT_CUT_SHORT
+            link = client.protocol
+            if time.monotonic() - link.last_frame_monotonic > a.idle_timeout:  # bytes that never make a frame are silence
+                noise = (f"{link.bytes_since_frame} bytes and {link.errors_since_frame} undecodable frames came and no "
+                         "valid frame" if link.bytes_since_frame else "nothing received")
+                end, detail, code = "silent", f"{noise} for {a.idle_timeout:g} s", EXIT_CUT_SHORT
+                break
+            if a.duration is not None and time.monotonic() - wall_t0 > a.duration + a.idle_timeout:
+                # --duration counts device ticks; a device whose ticks stall (or that sends none) ends by the wall clock too
+                end, detail, code = "silent", (f"the device counted {stats.device_span_s:.3f} s of its "
+                                               f"{a.duration:g} s in {a.duration + a.idle_timeout:g} s of wall time"), EXIT_CUT_SHORT
                 break
     except KeyboardInterrupt:
         end = "interrupted"

@@ -27,6 +27,22 @@ from twin.errors import InputError
 FIRMWARE_VERSION = (0, 1, 0)  # the virtual device's; the firmware sends its own
 
 
+def check_link_controller(controller: ControllerParams, where: str) -> None:
+    """The one rule for a controller file meant for a device (twin.upload sends it, the virtual device runs it).
+
+    The protocol sets thresholds and gains only (SetThresholds, SetGains): a
+    device keeps the deviations 8 and 9 its firmware was built with, and the
+    shipped firmware and the virtual device are built with both off. A file
+    that asks for either is refused, by both, with the same line.
+    """
+    asked = [name for name, on in (("hand_on_waits", controller.hand_on_waits),
+                                   ("[compensation]", controller.friction_ff or controller.cogging_ff)) if on]
+    if asked:
+        raise InputError(f"{where}: {' and '.join(asked)} {'is' if len(asked) == 1 else 'are'} not sent over the link and the "
+                         "device is built with them off; build the firmware with them (make -C firmware stm32 reads "
+                         "controller.toml) and upload with --no-params, or set them off")
+
+
 class Action(NamedTuple):
     """What the device loop must do after a command: kind and its argument."""
 

@@ -137,6 +137,10 @@ class LinkProtocol(serial.threaded.Protocol):
         self.lost = threading.Event()
         self.lost_reason: BaseException | None = None
         self.last_rx_monotonic = time.monotonic()
+        # A valid frame's arrival, and the bytes and undecodable frames since: a port that streams noise is silent too.
+        self.last_frame_monotonic = self.last_rx_monotonic
+        self.bytes_since_frame = 0
+        self.errors_since_frame = 0
         self._waiters: dict[tuple[int, int], list] = {}
         self._lock = threading.Lock()
 
@@ -146,13 +150,17 @@ class LinkProtocol(serial.threaded.Protocol):
     def data_received(self, data: bytes) -> None:
         t_ns = time.time_ns()
         self.last_rx_monotonic = time.monotonic()
+        self.bytes_since_frame += len(data)
         if self.on_raw is not None:
             self.on_raw(data, t_ns)
         for item in self.decoder.feed(data):
             if isinstance(item, P.ProtocolError):
+                self.errors_since_frame += 1
                 if self.on_error is not None:
                     self.on_error(item, t_ns)
                 continue
+            self.last_frame_monotonic = self.last_rx_monotonic
+            self.bytes_since_frame = self.errors_since_frame = 0
             msg = item.message
             if type(msg) in (P.Ack, P.Nack, P.Info):
                 self._resolve(msg)

@@ -25,6 +25,7 @@ import numpy as np
 from twin.rig import plant
 from twin.sensor import imu_config
 from twin.hardware import protocol as P
+from twin.hardware.device import check_link_controller
 from twin.sea import profile as profile_mod
 from twin.rig.controller import load_controller
 from twin.errors import InputError
@@ -75,11 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     profile_mod.check_feasible(prof, lambda r: plant.max_accel_rad_s2(motor, r), where=a.profile)  # every table, model or CSV
     controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
                                  torque_per_command_n_m=plant.torque_per_command(motor))
-    if not a.no_params and (controller.hand_on_waits or controller.friction_ff or controller.cogging_ff):
-        # The protocol sets thresholds and gains only; the device keeps what its firmware was built with.
-        raise InputError(f"{a.controller_params or 'controller.toml'}: hand_on_waits and [compensation] are not sent over "
-                         "the link; build the firmware with them (make -C firmware stm32 reads controller.toml) and upload "
-                         "with --no-params, or set them off")
+    if not a.no_params:
+        check_link_controller(controller, a.controller_params or "controller.toml")  # the virtual device's rule too
     imu_params = imu_config.load_imu(a.imu_params) if a.imu_params else None
     table = np.asarray(prof.angle_rad, dtype=float)
 

@@ -63,7 +63,7 @@ from twin.rig import plant
 from twin.sensor import imu_config
 from twin.hardware import protocol as P
 from twin.rig.controller import CONTROL_RATE_HZ, load_controller
-from twin.hardware.device import Action, DeviceCore
+from twin.hardware.device import Action, DeviceCore, check_link_controller
 from twin.rig.encoder import load_encoder
 from twin.errors import InputError
 from twin.cli import Parser, seed as seed_arg
@@ -508,6 +508,7 @@ def build_device(a, log=None) -> VirtualDevice:
     mount = plant.load_mount(a.mount_params)
     controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
                                  torque_per_command_n_m=plant.torque_per_command(motor))
+    check_link_controller(controller, a.controller_params or "controller.toml")  # twin.upload's rule: the same device
     imu_params = imu_config.load_imu(a.imu_params)
     loop = TwinLoop(a.axis, motor, mount, load_encoder(a.encoder_params), imu_params, seed=a.seed)
     core = DeviceCore(controller, imu_params, table_capacity=a.capacity, telemetry_rate_hz=a.telemetry_rate_hz,

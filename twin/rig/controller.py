@@ -71,9 +71,22 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, read_toml, require_positive
+from twin.params import build, default_path, path_arg, read_toml, require_positive, require_range, validate
 
 CONTROL_RATE_HZ = 10000  # paper, section V: the sequence controller runs at 10 kHz (the one place this rate is set)
+GAIN_POINTS_MAX = 256  # the compiled loop's gain arrays (twin/rig/_fastloop.c SC_MAX_GAIN_POINTS); the paper's table has 20
+PHASE_ORIGIN = "a phase: every angle has one in [-2 pi, 2 pi]"
+POLES_ORIGIN = "periods per revolution: 264 for a 24N22P motor; 10000 is past any slot count"
+# Assumption: bounds a decade or more either side of the shipped settings (controller.toml, gains.toml).
+CONTROLLER_BOUNDS = {  # name: (lowest, highest, origin, lowest excluded)
+    "error_threshold_rad": (0.0, 0.5, "er_th (Alg. 1 line 4): the shipped 1 mrad, up to 500 times it", True),
+    "velocity_threshold_rad_s": (0.0, 100.0, "v_th (Alg. 2 line 6): past the gain table's 15 rad/s (Fig. 8)", False),
+    "mu1": (0.0, 100.0, "Alg. 2's Kp tune factor: the shipped 1.0; 0 gives no control", True),
+    "mu2": (0.0, 100.0, "Alg. 2's Ki tune factor: the shipped 1.0", False),
+    "command_limit": (0.0, 5.2e4, "|mc|: the motor's supply_v / driver_gain_v_per_unit, at most 52 V / 1e-3 V (motor.toml's bounds)", True),
+    "cogging_ff_poles": (0.0, 10000.0, POLES_ORIGIN, False),
+    "cogging_ff_phase_rad": (-2.0 * math.pi, 2.0 * math.pi, PHASE_ORIGIN, False),
+}
 
 
 @dataclass(frozen=True)
@@ -97,6 +110,44 @@ class ControllerParams:
     cogging_ff: float = 0.0  # amplitude of -sin(cogging_ff_poles cp + cogging_ff_phase_rad)
     cogging_ff_poles: float = 0.0  # cogging periods per revolution
     cogging_ff_phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): TOML, command line and dataclasses.replace alike
+
+    def check(self, where: str) -> None:
+        """Refuse values out of range and tables that do not fit together, naming where (file)."""
+        if abs(self.control_period_s * CONTROL_RATE_HZ - 1.0) > 1e-6:  # 1e-6: the firmware's float32 1e-4 is one
+            raise InputError(f"{where}: key 'control_period_s' must be {1.0 / CONTROL_RATE_HZ:g} s: the sequence controller "
+                             f"runs at {CONTROL_RATE_HZ} Hz (section V), which the loop, the firmware and meta.json are "
+                             f"built for, got {self.control_period_s!r}")
+        for name, (lo, hi, origin, lo_open) in CONTROLLER_BOUNDS.items():
+            require_range(getattr(self, name), lo, hi, f"{where}: key '{name}'", origin, lo_open)
+        for name, origin in (("step_period_s", "section V's 10 ms table step, up to 1 s"),
+                             ("velocity_period_s", "section V's 1 ms velocity and gain update, up to 1 s")):
+            value = getattr(self, name)
+            require_range(value, self.control_period_s, 1.0, f"{where}: key '{name}'", origin)
+            if abs(value / self.control_period_s - round(value / self.control_period_s)) > 1e-6:  # float32's periods pass
+                raise InputError(f"{where}: {name} must be a whole number of control periods")
+        n = len(self.speeds_rad_s)
+        if not (n == len(self.kp_per_rad) == len(self.ki_per_rad_s)):
+            raise InputError(f"{where}: speeds_rad_s, kp_per_rad and ki_per_rad_s must have the same length, "
+                             f"got {n}, {len(self.kp_per_rad)} and {len(self.ki_per_rad_s)}")
+        if n > GAIN_POINTS_MAX:
+            raise InputError(f"{where}: key 'speeds_rad_s' has {n} points, at most {GAIN_POINTS_MAX} (the compiled loop's tables)")
+        if any(b <= a for a, b in zip(self.speeds_rad_s, self.speeds_rad_s[1:])):
+            raise InputError(f"{where}: key 'speeds_rad_s' must be strictly increasing")
+        for name, values, lo, hi, lo_open, origin in (
+                ("speeds_rad_s", self.speeds_rad_s, 0.0, 1000.0, True, "Fig. 8's 0.05-15 rad/s, up to 1000 rad/s"),
+                ("kp_per_rad", self.kp_per_rad, 0.0, 1e4, True, "Fig. 8's Kp of 13.5-17.9 per rad (gains.toml), up to 1e4"),
+                ("ki_per_rad_s", self.ki_per_rad_s, 0.0, 1e5, False, "Fig. 8's Ki of 159-266 per rad s (gains.toml), up to 1e5")):
+            for v in values:
+                require_range(v, lo, hi, f"{where}: key '{name}'", origin, lo_open)
+        for name in ("friction_ff", "cogging_ff"):
+            require_range(getattr(self, name), 0.0, self.command_limit, f"{where}: key '{name}'",
+                          "deviation 9's feedforward, at most the command's own limit command_limit")
+        if self.cogging_ff > 0 and (self.cogging_ff_poles < 1 or self.cogging_ff_poles != round(self.cogging_ff_poles)):
+            raise InputError(f"{where}: key 'cogging_ff_poles' must be a whole number >= 1 when cogging_ff is not 0, "
+                             f"got {self.cogging_ff_poles!r}")
 
     @property
     def step_cycles(self) -> int:
@@ -129,6 +180,20 @@ class Compensation:
     cogging_poles: int  # cogging periods per revolution
     cogging_phase_rad: float
 
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def check(self, where: str) -> None:
+        """Refuse torques out of range, and a cogging amplitude without its periods, naming where (file and table)."""
+        for name in ("friction_n_m", "cogging_n_m"):
+            require_range(getattr(self, name), 0.0, 1.0, f"{where}: key '{name}'",
+                          "assumption: up to twice the shipped motor's 0.44 N m stall torque")
+        require_range(self.cogging_poles, 0, 10000, f"{where}: key 'cogging_poles'", POLES_ORIGIN)
+        require_range(self.cogging_phase_rad, -2.0 * math.pi, 2.0 * math.pi, f"{where}: key 'cogging_phase_rad'", PHASE_ORIGIN)
+        if self.cogging_n_m > 0 and self.cogging_poles == 0:
+            raise InputError(f"{where}: key 'cogging_poles' must be >= 1 when cogging_n_m is not 0 "
+                             "(0 would compensate nothing), got 0")
+
 
 def feedforward_terms(friction_n_m: float, cogging_n_m: float, cogging_poles: float, cogging_phase_rad: float,
                       torque_per_command_n_m: float) -> dict[str, float]:
@@ -147,18 +212,15 @@ def load_controller(
     `torque_per_command_n_m` (plant.torque_per_command) turns [compensation]'s
     torques into command units; a file that asks for compensation needs it.
     """
-    path = Path(path) if path is not None else default_path("controller")
-    gains_path = Path(gains_path) if gains_path is not None else default_path("gains")
+    path = path_arg(path, "the controller parameter file") if path is not None else default_path("controller")
+    gains_path = path_arg(gains_path, "the gains file") if gains_path is not None else default_path("gains")
     table = dict(read_toml(path))
     table.pop("schedule", None)
     for key in ("friction_ff", "cogging_ff", "cogging_ff_poles", "cogging_ff_phase_rad"):
         if key in table:
             raise InputError(f"{path}: unknown key '{key}' (the feedforward is set in [compensation], in N m)")
     if "compensation" in table:
-        comp = build(Compensation, table.pop("compensation"), f"{path} [compensation]")
-        for name in ("friction_n_m", "cogging_n_m", "cogging_poles"):
-            if getattr(comp, name) < 0:
-                raise InputError(f"{path} [compensation]: key '{name}' must be >= 0")
+        comp = build(Compensation, table.pop("compensation"), f"{path} [compensation]")  # checked as it is made
         if comp.friction_n_m or comp.cogging_n_m:
             if torque_per_command_n_m is None:
                 raise InputError(f"{path} [compensation]: torques need the motor's torque per command "
@@ -175,16 +237,7 @@ def load_controller(
     table.update(gains)
     if command_limit is not None:
         table["command_limit"] = command_limit
-    p = build(ControllerParams, table, str(path))
-    for name in ("control_period_s", "step_period_s", "error_threshold_rad", "velocity_period_s", "command_limit"):
-        require_positive(getattr(p, name), f"{path}: key '{name}'")
-    if not (len(p.speeds_rad_s) == len(p.kp_per_rad) == len(p.ki_per_rad_s)):
-        raise InputError(f"{path}: speeds_rad_s, kp_per_rad and ki_per_rad_s must have the same length")
-    if any(b <= a for a, b in zip(p.speeds_rad_s, p.speeds_rad_s[1:])):
-        raise InputError(f"{path}: key 'speeds_rad_s' must be strictly increasing")
-    if abs(p.step_cycles * p.control_period_s - p.step_period_s) > 1e-12:
-        raise InputError(f"{path}: step_period_s must be a whole number of control periods")
-    return p
+    return build(ControllerParams, table, str(path))  # checked as it is made (ControllerParams.check)
 
 
 class SequenceController:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import load
+from twin.params import load, require_range, validate
 
 TWO_PI = 2.0 * math.pi
 NOISE_BLOCK = 4096  # standard normals drawn per refill
@@ -48,12 +48,19 @@ class EncoderParams:
     inl_amplitude_rad: float
     inl_phase_rad: float
 
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): TOML, command line and dataclasses.replace alike
+
     def check(self, where: str) -> None:
         """Refuse values out of range, naming where (file and table)."""
         if not 1 <= self.bits <= 30:
             raise InputError(f"{where}: bits must be between 1 and 30, got {self.bits}")
-        if self.noise_rms_rad < 0 or self.inl_amplitude_rad < 0:
-            raise InputError(f"{where}: noise_rms_rad and inl_amplitude_rad must not be negative")
+        require_range(self.noise_rms_rad, 0.0, 0.1, f"{where}: key 'noise_rms_rad'",
+                      "the AS5048A datasheet's worst case is 0.06 deg = 1.05e-3 rad rms; 0.1 rad is 100 times it")
+        require_range(self.inl_amplitude_rad, 0.0, 0.1, f"{where}: key 'inl_amplitude_rad'",
+                      "the AS5048A datasheet's worst case is 0.8 deg = 1.4e-2 rad; 0.1 rad is 7 times it")
+        require_range(self.inl_phase_rad, -2.0 * math.pi, 2.0 * math.pi, f"{where}: key 'inl_phase_rad'",
+                      "a phase: every angle has one in [-2 pi, 2 pi]")
 
     @property
     def counts_per_rev(self) -> int:

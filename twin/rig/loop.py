@@ -14,6 +14,7 @@ a command per cycle with the controller off. Both share one loop.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import time
@@ -26,7 +27,7 @@ import numpy as np
 from twin.rig import plant
 from twin.rig.controller import SequenceController
 from twin.rig.encoder import Encoder
-from twin.errors import SimulationDiverged
+from twin.errors import LeftEnvelope, SimulationDiverged
 
 
 class CommandPlayback:
@@ -132,6 +133,33 @@ def check_stable(data: mujoco.MjData, seen: list[str], t_end_s: float) -> None:
                                  "mount parameters (a time constant far below the 0.1 ms step, a near-zero inertia)")
 
 
+ENVELOPE_RAD = math.pi  # the AS5048A reads one turn, [-pi, pi) (twin/rig/encoder.py): past it the reading wraps by 2 pi
+
+
+def check_envelope(rows: np.ndarray) -> None:
+    """Refuse a run whose rotor left the rig's envelope: a NaN or Inf state, or a closed-loop rotor past +-pi.
+
+    rows: trace rows (time, target, step, encoder, angle, rate, command). Past
+    the encoder's one turn the controller sees an angle 2 pi off and pushes the
+    wrong way (a runaway); a finished run of it would be nonsense. The open-loop
+    chirp (no target: NaN) has no controller to mislead and only needs finite states.
+    """
+    if not len(rows):
+        return
+    state = rows[:, 3:7]
+    bad = ~np.isfinite(state).all(axis=1)
+    closed = np.isfinite(rows[:, 1])
+    out = closed & (np.abs(np.nan_to_num(rows[:, 4], nan=0.0)) >= ENVELOPE_RAD)
+    where = np.flatnonzero(bad | out)
+    if where.size:
+        t, angle = rows[where[0], 0], rows[where[0], 4]
+        what = ("the state is not finite" if bad[where[0]] else
+                f"the rotor reached {angle:+.3g} rad, past the AS5048A's one turn (+-pi) where its reading wraps "
+                "and the controller pushes the wrong way")
+        raise LeftEnvelope(f"the rig left its envelope at t = {t:.4g} s: {what}; check the motor, friction, cogging, "
+                           "gains and feedforward parameters")
+
+
 def run_loop(
     model: mujoco.MjModel,
     controller: SequenceController | CommandPlayback,
@@ -164,6 +192,7 @@ def run_loop(
             k_end = min(max_cycles, (k // PROGRESS_CYCLES + 1) * PROGRESS_CYCLES)
             k, n = stepper.advance(k, k_end, sens[k:], rec[j:])
             check_stable(stepper.data, seen, k * model.opt.timestep)
+            check_envelope(rec[j:j + n])
             j += n
             if progress is not None and k % PROGRESS_CYCLES == 0:
                 progress(k, stepper.nominal)
@@ -236,6 +265,7 @@ def iter_loop(
         with _mujoco_warnings() as seen:  # per chunk: the generator may be paused between chunks
             k_new, n = stepper.advance(k, k_end, sens, rec)
         check_stable(stepper.data, seen, k_new * model.opt.timestep)
+        check_envelope(rec[:n])
         chunk = Chunk(k, rec[:n], sens[: k_new - k])
         k = k_new
         if controller.done or k >= max_cycles:

@@ -31,7 +31,22 @@ import numpy as np
 
 from twin.errors import InputError
 from twin import shipped
-from twin.params import load, require_positive
+from twin.params import load, require_range, validate
+
+PHASE_BOUND_RAD = 2.0 * np.pi  # a phase: every angle has a representative in [-2 pi, 2 pi]
+PHASE_ORIGIN = "a phase: every angle has one in [-2 pi, 2 pi]"
+# Assumption: the bounds of a motor the twin can stand for, a decade or more either side of the GBM5108-120T's.
+MOTOR_BOUNDS = {  # name: (lowest, highest, origin)
+    "resistance_ohm": (1e-3, 1e3, "assumption: a winding of milliohms (a drone motor) to 1 kohm; the GBM5108-120T has 12.6 ohm (datasheet)"),
+    "inductance_h": (1e-6, 1.0, "assumption: microhenries to 1 H; eq. (16) gives L = R / a1 = 21.9 mH"),
+    "torque_constant_n_m_a": (1e-4, 10.0, "assumption: around eq. (16)'s 0.463 N m/A, 1e-4 to 20 times it"),
+    "driver_gain_v_per_unit": (1e-3, 52.0, "volts per unit of mc, at most the L6234's 52 V supply (datasheet)"),
+    "supply_v": (0.0, 52.0, "the L6234 bridge's 52 V maximum supply (datasheet)"),
+    "rotor_inertia_kg_m2": (1e-7, 1e-2, "assumption: the rig's 8.87e-5 kg m^2 (assets/simulator/README.md), 1/1000 to 100 times it"),
+    "viscous_damping_n_m_s_rad": (0.0, 1.0, "assumption: 60 times the motor's own back-EMF damping K^2 / R = 0.017 N m s/rad"),
+    "cogging_poles": (0, 10000, "periods per revolution: 264 for a 24N22P motor; 10000 is past any slot count"),
+    "cogging_phase_rad": (-PHASE_BOUND_RAD, PHASE_BOUND_RAD, PHASE_ORIGIN),
+}
 
 # Paper, section V, eq. (16): the motor model identified on the rig from an
 # open-loop 1-10 Hz sweep, G(s) = EQ16_B0 / (s^2 + EQ16_A1 s + EQ16_A0), from the
@@ -94,15 +109,20 @@ class MotorParams:
     cogging_poles: int
     cogging_phase_rad: float
 
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): TOML, command line and dataclasses.replace alike
+
     def check(self, where: str) -> None:
-        """Refuse values out of range, naming where (file and table)."""
-        for name in ("resistance_ohm", "inductance_h", "torque_constant_n_m_a",
-                     "driver_gain_v_per_unit", "supply_v", "rotor_inertia_kg_m2"):
-            require_positive(getattr(self, name), f"{where}: {name}")
-        for name in ("viscous_damping_n_m_s_rad", "coulomb_friction_n_m",
-                     "cogging_amplitude_n_m", "cogging_poles"):
-            if getattr(self, name) < 0:
-                raise InputError(f"{where}: {name} must not be negative, got {getattr(self, name)!r}")
+        """Refuse values out of range, naming where (file and table): MOTOR_BOUNDS, then the stall torque."""
+        for name, (lo, hi, origin) in MOTOR_BOUNDS.items():
+            require_range(getattr(self, name), lo, hi, f"{where}: key '{name}'", origin, lo_open=(name == "supply_v"))
+        stall_n_m = self.torque_constant_n_m_a * self.supply_v / self.resistance_ohm
+        for name in ("coulomb_friction_n_m", "cogging_amplitude_n_m"):
+            require_range(getattr(self, name), 0.0, stall_n_m, f"{where}: key '{name}'",
+                          f"at most the motor's stall torque K supply_v / R = {stall_n_m:.3g} N m, past which it cannot turn")
+        if self.cogging_amplitude_n_m > 0 and self.cogging_poles == 0:
+            raise InputError(f"{where}: key 'cogging_poles' must be >= 1 when cogging_amplitude_n_m is not 0 "
+                             "(a cogging torque has periods per revolution), got 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,11 +143,18 @@ class MountParams:
     imu_offset_m: tuple[float, float, float]
     board_mass_kg: float
 
+    def __post_init__(self) -> None:
+        validate(self)
+
     def check(self, where: str) -> None:
         """Refuse values out of range, naming where (file and table)."""
         if len(self.imu_offset_m) != 3:
             raise InputError(f"{where}: imu_offset_m must have 3 numbers (x, y, z), got {len(self.imu_offset_m)}")
-        require_positive(self.board_mass_kg, f"{where}: board_mass_kg")
+        for x in self.imu_offset_m:
+            require_range(x, -0.2, 0.2, f"{where}: key 'imu_offset_m'",
+                          "assumption: within 0.2 m of the axis and the motor's face; the shipped board sits at 30 and 45 mm")
+        require_range(self.board_mass_kg, 0.0, 0.5, f"{where}: key 'board_mass_kg'",
+                      "assumption: the shipped 2.5 g board, up to 0.5 kg that a 5108 gimbal motor can carry", lo_open=True)
 
 
 def load_motor(path: str | Path | None = None) -> MotorParams:

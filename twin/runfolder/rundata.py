@@ -124,10 +124,11 @@ class RunData:
     groundtruth: GroundTruth | None
     step_period_s: float | None
     hands_on_waits: bool = False
+    partial: tuple[str, ...] = ()  # read_run(allow_partial=True): what is missing from the folder's files (else empty)
 
 
-def read_run(run_dir: str | Path) -> RunData:
-    """Read a run folder, tolerating what a hardware run lacks.
+def read_run(run_dir: str | Path, allow_partial: bool = False) -> RunData:
+    """Read a run folder, tolerating what a hardware run lacks, and checking that each file is whole.
 
     Parameters
     ----------
@@ -139,11 +140,17 @@ def read_run(run_dir: str | Path) -> RunData:
     RunData
         Every series on the profile clock (start of the profile = 0 s).
 
+    allow_partial : bool
+        Read a folder whose files are not whole (a last line cut, fewer rows
+        than meta.json's cycles say) as far as it goes, each shortfall said in
+        RunData.partial, instead of refusing it.
+
     Raises
     ------
     InputError
         Not a run folder (no meta.json, no valid axis, no trace.csv with a
-        time_s column), or a file that is there but cannot be parsed.
+        time_s column), a file that is there but cannot be parsed, or one that
+        is not whole (see allow_partial).
     """
     path = Path(run_dir)
     if not path.is_dir():
@@ -163,15 +170,19 @@ def read_run(run_dir: str | Path) -> RunData:
     if not (path / "trace.csv").is_file():
         raise InputError(f"{path}: not a run folder (no trace.csv)")
 
-    trace = _read_named(path / "trace.csv", TRACE_COLUMNS, required=("time_s",))
+    partial: list[str] | None = [] if allow_partial else None
+    trace = _read_named(path / "trace.csv", TRACE_COLUMNS, required=("time_s",), partial=partial,
+                        whole_columns=meta.get("source") == "twin")
+    check_rows(path / "trace.csv", len(trace["time_s"]), expected_trace_rows(meta), "meta.json's cycles and trace_rate_hz", partial)
     origin_s = profile_start_s(trace["time_s"], trace["step_index"])
     trace["time_s"] = trace["time_s"] - origin_s
     origin_ns = int(round(origin_s * 1e9))
 
     imu = None
     if (path / IMU_DATA).is_file():
-        stamps_ns, cols = _read_positional(path / IMU_DATA, 7)
-        raw = _read_positional(path / IMU_RAW, 7)[1] if (path / IMU_RAW).is_file() else None
+        stamps_ns, cols = _read_positional(path / IMU_DATA, 7, partial=partial)
+        check_rows(path / IMU_DATA, len(stamps_ns), expected_imu_rows(meta), "meta.json's imu samples", partial)
+        raw = _read_positional(path / IMU_RAW, 7, partial=partial)[1] if (path / IMU_RAW).is_file() else None
         saturated = None
         if raw is not None and len(raw) == len(cols):
             saturated = (raw <= INT16_MIN) | (raw >= INT16_MAX)
@@ -180,12 +191,63 @@ def read_run(run_dir: str | Path) -> RunData:
     groundtruth = None
     if (path / GROUNDTRUTH_DATA).is_file():
         # Pose and velocity only: the biases (the last six columns) are not shown.
-        stamps_ns, gt = _read_positional(path / GROUNDTRUTH_DATA, 17, used=slice(0, 10))
+        stamps_ns, gt = _read_positional(path / GROUNDTRUTH_DATA, 17, used=slice(0, 10), partial=partial)
+        check_rows(path / GROUNDTRUTH_DATA, len(stamps_ns), expected_imu_rows(meta), "meta.json's imu samples", partial)
         groundtruth = GroundTruth(time_s=_ns_to_s(stamps_ns, origin_ns), p_RS_R_m=gt[:, 0:3], q_RS_wxyz=gt[:, 3:7], v_RS_R_m_s=gt[:, 7:10])
 
     return RunData(path=path, meta=meta, axis=axis, source=str(meta.get("source") or "unknown"), time_origin_s=origin_s,
                    trace=trace, imu=imu, groundtruth=groundtruth, step_period_s=_step_period_s(path, meta),
-                   hands_on_waits=((meta.get("params") or {}).get("controller") or {}).get("hand_on_waits") is True)
+                   hands_on_waits=((meta.get("params") or {}).get("controller") or {}).get("hand_on_waits") is True,
+                   partial=tuple(partial or ()))
+
+
+def expected_trace_rows(meta: dict[str, Any]) -> int | None:
+    """The rows a twin run's trace.csv holds by its meta.json (one per trace_rate_hz cycle), None where it does not say."""
+    cycles, rate = meta.get("cycles"), meta.get("trace_rate_hz")
+    control = meta.get("control_rate_hz")
+    if meta.get("source") != "twin" or not all(isinstance(x, int) and x > 0 for x in (cycles, rate, control)) or control % rate:
+        return None
+    every = control // rate
+    return -(-cycles // every)  # the cycles k = 0, every, 2 every, ... below cycles
+
+
+def expected_imu_rows(meta: dict[str, Any]) -> int | None:
+    """The IMU samples a twin run's meta.json counts, None where it does not say."""
+    imu = meta.get("imu")
+    samples = imu.get("samples") if isinstance(imu, dict) and meta.get("source") == "twin" else None
+    return samples if isinstance(samples, int) and samples >= 0 else None
+
+
+def check_rows(path: Path, rows: int, expected: int | None, by: str, partial: list[str] | None) -> None:
+    """Refuse (or, reading partially, note) a file with other than the rows its run's meta.json says it holds."""
+    if expected is None or rows == expected:
+        return
+    why = f"{path}: {rows} rows where {by} say {expected}: a file cut short or edited since the run"
+    if partial is None or rows > expected:
+        raise InputError(why + ("" if partial is not None else "; python -m twin.export --partial exports what is there"))
+    partial.append(why)
+
+
+def _whole(path: Path, partial: list[str] | None):
+    """The CSV file as pyarrow reads it: its path when it ends with a whole line, else refused, or (reading
+    partially) its bytes up to the last whole line, with the cut noted."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            f.seek(max(size - 1, 0))
+            last = f.read(1)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    if size == 0 or last == b"\n":
+        return path
+    why = f"{path}: its last line is cut (no line end after byte {size}): a file whose writing stopped"
+    if partial is None:
+        raise InputError(why + "; python -m twin.export --partial exports what is there")
+    import io
+
+    data = path.read_bytes()
+    partial.append(why + "; that line is left out")
+    return io.BytesIO(data[: data.rfind(b"\n") + 1])
 
 
 def check_same_axis(runs: list[RunData]) -> None:
@@ -378,8 +440,10 @@ def _header(path: Path) -> list[str]:
     return next(csv.reader([line]))
 
 
-def _csv_columns(path: Path, types: dict[str, str]) -> tuple[list[str], dict[str, np.ndarray], int]:
+def _csv_columns(path: Path, types: dict[str, str], partial: list[str] | None = None) -> tuple[list[str], dict[str, np.ndarray], int]:
     """Columns of a CSV by header name, typed at parse time ('float64' or 'int64'); empty cells are NaN.
+
+    A file whose last line is cut is refused (partial None) or read up to it (the cut noted in `partial`).
 
     The types are given to the parser rather than cast afterwards: a cast
     would load pyarrow.compute, 0.1 s of import on the path of twin.run --rrd.
@@ -390,7 +454,8 @@ def _csv_columns(path: Path, types: dict[str, str]) -> tuple[list[str], dict[str
     header = _header(path)
     column_types = {n: getattr(pa, t)() for n, t in types.items() if n in header}
     try:
-        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=column_types, include_columns=list(column_types)))
+        table = pacsv.read_csv(_whole(path, partial),
+                               convert_options=pacsv.ConvertOptions(column_types=column_types, include_columns=list(column_types)))
     except pa.ArrowInvalid as e:
         raise InputError(f"{path}: cannot read as numbers ({str(e).splitlines()[0]})") from None
     except OSError as e:
@@ -404,12 +469,25 @@ def _csv_columns(path: Path, types: dict[str, str]) -> tuple[list[str], dict[str
     return header, out, table.num_rows
 
 
-def _read_named(path: Path, names: tuple[str, ...], required: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The named numeric columns; a missing optional column is all NaN (what hardware lacks)."""
-    header, cols, rows = _csv_columns(path, {n: "float64" for n in names})
+def _read_named(path: Path, names: tuple[str, ...], required: tuple[str, ...], partial: list[str] | None = None,
+                whole_columns: bool = False) -> dict[str, np.ndarray]:
+    """The named numeric columns; a missing optional column is all NaN (what hardware lacks).
+
+    whole_columns (a twin run's trace, which writes every cell of every row it has): a column with empty or
+    non-finite cells among its numbers is refused, so that every reader (and every topic of an export) sees the
+    same rows. A hardware trace may leave cells empty where the rig logged nothing (the step before START).
+    """
+    header, cols, rows = _csv_columns(path, {n: "float64" for n in names}, partial)
     for n in required:
         if n not in cols:
             raise InputError(f"{path}: missing column '{n}' (header has: {','.join(header)})")
+    if rows == 0:
+        raise InputError(f"{path}: a header and no rows: a file cut short, or a run that never started")
+    for n, c in (cols.items() if whole_columns else ()):
+        missing = np.flatnonzero(~np.isfinite(c))
+        if 0 < len(missing) < rows:
+            raise InputError(f"{path}: column '{n}' is empty or not finite at line {int(missing[0]) + 2} "
+                             f"({len(missing)} of {rows} rows): a column holds a number in every row or in none")
     out = {n: cols[n] if n in cols else np.full(rows, np.nan) for n in names}
     if not np.all(np.isfinite(out["time_s"])):
         raise InputError(f"{path}: column 'time_s' has empty cells")
@@ -426,7 +504,8 @@ def _check_increasing(path: Path, t: np.ndarray, name: str) -> None:
                          f"{len(back)} such line(s))")
 
 
-def _read_positional(path: Path, n_columns: int, used: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _read_positional(path: Path, n_columns: int, used: slice | None = None,
+                     partial: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """An EuRoC-style file (units in its header names): int64 timestamps [ns] and value columns by position.
 
     Parameters
@@ -444,8 +523,12 @@ def _read_positional(path: Path, n_columns: int, used: slice | None = None) -> t
         raise InputError(f"{path}: expected {n_columns} distinct columns, found {len(header)}")
     names = header[1:n_columns][used or slice(None)]
     # int64 as parsed: epoch nanoseconds do not survive a float64.
-    _, cols, rows = _csv_columns(path, {header[0]: "int64", **{h: "float64" for h in names}})
+    _, cols, rows = _csv_columns(path, {header[0]: "int64", **{h: "float64" for h in names}}, partial)
     values = np.column_stack([cols[h] for h in names]) if rows else np.empty((0, len(names)))
+    bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+    if len(bad):
+        raise InputError(f"{path}: an empty or non-finite value at line {int(bad[0]) + 2} ({len(bad)} such rows): "
+                         "every row of a sensor file holds its every value")
     _check_increasing(path, cols[header[0]], header[0])
     return cols[header[0]], values
 

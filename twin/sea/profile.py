@@ -27,6 +27,7 @@ import numpy as np
 
 from twin.csvread import read_columns
 from twin.errors import InputError
+from twin.params import naming
 from twin.sea import ship, waves
 from twin.sea.chirp import CHIRP_DURATION_S, CHIRP_F0_HZ, CHIRP_F1_HZ, SWEEP_VELOCITY_RAD_S, sweep_angle_rad
 
@@ -235,8 +236,8 @@ def model_source(axis: str, wave: str, duration_s: float, seed: int = 0, ship_pa
     params = ship.load_ship(axis, ship_path)
     regular, irregular = waves.load_waves(waves_path)
     if spectrum is not None:
-        irregular = dataclasses.replace(irregular, spectrum=spectrum)
-        waves.check_irregular(irregular, "--spectrum")
+        with naming("--spectrum"):  # checked as it is made (IrregularWave.check), named as the option
+            irregular = dataclasses.replace(irregular, spectrum=spectrum)
     return model_source_of(axis, wave, duration_s, seed, params, regular, irregular)
 
 

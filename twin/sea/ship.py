@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, read_toml, require_positive
+from twin.params import build, default_path, path_arg, read_toml, require_positive, validate
 
 AXES = ("pitch", "roll")
 
@@ -44,6 +44,16 @@ class ShipParams:
     coupling_mass_kg_m: float  # m35 = m53 (m34 = m43)
     coupling_damping_n_s: float  # d35 = d53
     coupling_stiffness_n: float  # c35 = c53
+
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): TOML, command line and dataclasses.replace alike
+
+    def check(self, where: str) -> None:
+        """Refuse a ship with no mass or inertia, or a singular mass matrix (eq. 4 needs M invertible)."""
+        for name in ("ship_mass_kg", "inertia_kg_m2"):
+            require_positive(getattr(self, name), f"{where}: key '{name}'")
+        if abs(np.linalg.det(self.mass_matrix())) <= 0:
+            raise InputError(f"{where}: the mass matrix M is singular (eq. 4 needs it invertible)")
 
     def mass_matrix(self) -> np.ndarray:
         """M of eq. (5)."""
@@ -76,19 +86,14 @@ class ShipParams:
 def load_ship(axis: str, path: str | Path | None = None) -> ShipParams:
     """Table II coefficients for `axis` ('pitch' or 'roll') from a ship TOML file."""
     check_axis(axis)
-    path = Path(path) if path is not None else default_path("ship")
+    path = path_arg(path, "the ship parameter file") if path is not None else default_path("ship")
     table = read_toml(path)
     if axis not in table:
         raise InputError(f"{path}: missing table [{axis}]")
     for key in table:
         if key not in AXES:
             raise InputError(f"{path}: unknown table [{key}]")
-    params = build(ShipParams, table[axis], f"{path} [{axis}]")
-    for name in ("ship_mass_kg", "inertia_kg_m2"):
-        require_positive(getattr(params, name), f"{path} [{axis}] key '{name}'")
-    if abs(np.linalg.det(params.mass_matrix())) <= 0:
-        raise InputError(f"{path} [{axis}]: the mass matrix M is singular (eq. 4 needs it invertible)")
-    return params
+    return build(ShipParams, table[axis], f"{path} [{axis}]")  # checked as it is made (ShipParams.check)
 
 
 def check_axis(axis: str) -> None:

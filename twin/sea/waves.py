@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, read_toml, require_positive
+from twin.params import build, default_path, path_arg, read_toml, require_positive, validate
 
 SPECTRA = ("jonswap", "pierson-moskowitz")
 WAVES = ("regular", "irregular")
@@ -33,6 +33,9 @@ class RegularWave:
     moment_amplitude_n_m: float
     moment_frequency_rad_s: float
 
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): numbers, finite
+
 
 @dataclass(frozen=True)
 class IrregularWave:
@@ -46,6 +49,12 @@ class IrregularWave:
     significant_height_m: float
     peak_period_s: float
     jonswap_gamma: float
+
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py), then check_irregular
+
+    def check(self, where: str) -> None:
+        check_irregular(self, where)
 
 
 @dataclass(frozen=True)
@@ -77,7 +86,7 @@ def _evaluate(omega: np.ndarray, phasors: np.ndarray, t_s) -> np.ndarray:
 
 def load_waves(path: str | Path | None = None) -> tuple[RegularWave, IrregularWave]:
     """The [regular] and [irregular] tables of a waves TOML file."""
-    path = Path(path) if path is not None else default_path("waves")
+    path = path_arg(path, "the waves parameter file") if path is not None else default_path("waves")
     table = read_toml(path)
     for key in table:
         if key not in WAVES:
@@ -86,8 +95,7 @@ def load_waves(path: str | Path | None = None) -> tuple[RegularWave, IrregularWa
         if key not in table:
             raise InputError(f"{path}: missing table [{key}]")
     regular = build(RegularWave, table["regular"], f"{path} [regular]")
-    irregular = build(IrregularWave, table["irregular"], f"{path} [irregular]")
-    check_irregular(irregular, f"{path} [irregular]")
+    irregular = build(IrregularWave, table["irregular"], f"{path} [irregular]")  # check_irregular, as it is made
     return regular, irregular
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import load
+from twin.params import load, validate
 
 # Allowed settings, from the open drivers named in assets/params/imu.toml.
 GYRO_RANGES_DPS = (250, 500, 1000, 2000)
@@ -161,6 +161,9 @@ class ImuParams:
     gyro_misalignment_rad: tuple[float, ...] | None = None
     accel_misalignment_rad: tuple[float, ...] | None = None
     gyro_g_sensitivity_rad_s_per_m_s2_rows: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        validate(self)  # the one set of rules (twin/params.py): TOML, command line and dataclasses.replace alike
 
     def check(self, where: str) -> None:
         """Refuse unsupported settings and negative error terms, naming where (file and table): check_imu."""

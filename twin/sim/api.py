@@ -27,6 +27,7 @@ from twin.runfolder import stream
 from twin.sea.profile import build_source_of
 from twin.sim import runner
 from twin.errors import InputError
+from twin.params import path_arg
 from twin.sim.rigparams import Params, load_params
 
 
@@ -73,7 +74,7 @@ class Run:
 
     def write(self, folder: str | Path) -> Path:
         """Write the run folder (as python -m twin.run --out folder does); an existing folder only if a run folder."""
-        return self._piece.write(Path(folder))
+        return self._piece.write(path_arg(folder, "Run.write's folder"))
 
 
 def simulate(profile: str = "regular", axis: str = "pitch", seed: int = 0, duration_s: float | None = None,

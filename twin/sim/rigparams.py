@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
+
 from twin.sea import ship, waves
 from twin.rig import plant
 from twin.sensor import imu_config
@@ -43,6 +45,17 @@ class Params:
     regular_wave: waves.RegularWave | None = None  # waves.toml [regular] (eq. 14)
     irregular_wave: waves.IrregularWave | None = None  # waves.toml [irregular] (eq. 15)
 
+    def __post_init__(self) -> None:
+        # Each part checked itself as it was made (twin/params.py validate); here, that each is the part it names.
+        for field in dataclasses.fields(self):
+            value, cls = getattr(self, field.name), _PART_TYPES[field.name]
+            if value is None and field.default is None:
+                continue
+            if not isinstance(value, cls):
+                raise InputError(f"Params: {field.name} must be a {cls.__module__}.{cls.__name__}"
+                                 f"{' or None' if field.default is None else ''} (twin.load_params() makes one), "
+                                 f"got {type(value).__name__} {value!r}"[:300])
+
     def ship_of(self, axis: str) -> ship.ShipParams:
         ship.check_axis(axis)
         params = self.ship_pitch if axis == "pitch" else self.ship_roll
@@ -60,10 +73,21 @@ class Params:
         return dataclasses.replace(self.controller, command_limit=plant.command_limit(self.motor))
 
 
+_PART_TYPES = {"motor": plant.MotorParams, "mount": plant.MountParams, "encoder": EncoderParams, "controller": ControllerParams,
+               "imu": imu_config.ImuParams, "ship_pitch": ship.ShipParams, "ship_roll": ship.ShipParams,
+               "regular_wave": waves.RegularWave, "irregular_wave": waves.IrregularWave}
+
+
 def load_params(motor: Path_ = None, mount: Path_ = None, encoder: Path_ = None, controller: Path_ = None, gains: Path_ = None,
                 imu_path: Path_ = None, ship_path: Path_ = None, waves_path: Path_ = None, sea: bool = True,
                 axes: tuple[str, ...] = ship.AXES) -> Params:
     """The parameter files (None: the shipped one), each checked by its own loader; sea=False skips ship and waves."""
+    if not isinstance(sea, (bool, np.bool_)):
+        raise InputError(f"load_params: sea must be True or False, got {sea!r}")
+    if isinstance(axes, str) or not isinstance(axes, (tuple, list)) or not axes:
+        raise InputError(f"load_params: axes must be a tuple of pitch and/or roll, got {axes!r}")
+    for axis in axes:
+        ship.check_axis(axis)
     imu_params = imu_config.load_imu(imu_path)
     motor_params = plant.load_motor(motor)
     mount_params = plant.load_mount(mount)

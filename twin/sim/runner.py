@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -45,11 +46,26 @@ class RunOptions:
     imu: str | None = "default"
     controller: str = "reference"
 
+    def __post_init__(self) -> None:
+        # numpy scalars are the Python numbers they hold (a seed drawn from an array, a duration from linspace)
+        for name, kinds, to in (("seed", (np.integer,), int), ("trace_rate_hz", (np.integer,), int),
+                                ("duration_s", (np.integer, np.floating, int), float)):
+            value = getattr(self, name)
+            if isinstance(value, kinds) and not isinstance(value, (bool, np.bool_)):
+                object.__setattr__(self, name, to(value))
+        if isinstance(self.profile, os.PathLike):
+            object.__setattr__(self, "profile", os.fspath(self.profile))
+
     def check(self) -> None:
         """Each one-line refusal the command line gives."""
+        if not isinstance(self.profile, str) or not self.profile:
+            raise InputError(f"profile must be regular, irregular, static, chirp, sweep or the path of a CSV, got {self.profile!r}")
+        if not isinstance(self.axis, str):
+            raise InputError(f"axis must be pitch or roll, got {self.axis!r}")
         ship.check_axis(self.axis)
-        if self.duration_s is not None and not (np.isfinite(self.duration_s) and self.duration_s > 0):
-            raise InputError(f"--duration must be a positive number of seconds, got {self.duration_s}")
+        if self.duration_s is not None and (not isinstance(self.duration_s, float) or
+                                            not (np.isfinite(self.duration_s) and self.duration_s > 0)):
+            raise InputError(f"--duration must be a positive number of seconds, got {self.duration_s!r}")
         if isinstance(self.trace_rate_hz, bool) or not isinstance(self.trace_rate_hz, int) or self.trace_rate_hz <= 0 \
                 or CONTROL_RATE_HZ % self.trace_rate_hz:
             raise InputError(f"--trace-rate-hz must divide {CONTROL_RATE_HZ}, got {self.trace_rate_hz}")
