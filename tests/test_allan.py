@@ -71,6 +71,7 @@ def two_hours():
     return p, result
 
 
+@pytest.mark.slow
 def test_two_static_hours_give_back_white_noise_and_random_walk(two_hours):
     p, result = two_hours
     truth_n = GYRO_N + ACCEL_N
@@ -90,6 +91,7 @@ def test_two_static_hours_give_back_white_noise_and_random_walk(two_hours):
     print("relative errors (N, K) per channel:", [(round(n, 4), round(k, 4)) for n, k in errors])
 
 
+@pytest.mark.slow
 def test_curve_matches_the_noise_model(two_hours):
     p, result = two_hours
     good = result.clusters >= 30
@@ -165,6 +167,7 @@ def static_run(tmp_path_factory):
     return folder, s
 
 
+@pytest.mark.slow
 def test_command_writes_figures_plot_and_a_loadable_parameter_file(static_run, capsys):
     folder, s = static_run
     tool = load_tool()
@@ -189,6 +192,7 @@ def test_command_writes_figures_plot_and_a_loadable_parameter_file(static_run, c
     assert "gyro_x" in printed and "wrote" in printed
 
 
+@pytest.mark.slow
 def test_command_reads_the_file_itself_and_a_data_csv_with_a_copy_elsewhere(static_run, tmp_path):
     folder, _ = static_run
     tool = load_tool()
@@ -203,6 +207,7 @@ def test_command_reads_the_file_itself_and_a_data_csv_with_a_copy_elsewhere(stat
     (lambda lines: lines[:300] + [lines[300].rsplit(",", 1)[0] + ",abc"] + lines[301:], "could not convert"),
     (lambda lines: lines[:50], "at least"),
 ])
+@pytest.mark.slow
 def test_command_refuses_bad_logs_in_one_line(static_run, tmp_path, capsys, damage, message):
     folder, _ = static_run
     lines = (folder / "mav0" / "imu0" / "data.csv").read_text().splitlines()

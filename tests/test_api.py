@@ -26,6 +26,7 @@ def command(args: list[str], cwd: Path) -> None:
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_a_simulated_run_writes_the_commands_run_folder(tmp_path):
     run = twin.simulate("regular")
     run.write(tmp_path / "api")
@@ -39,6 +40,7 @@ def test_a_simulated_run_writes_the_commands_run_folder(tmp_path):
     assert len(run.imu.gyro_rad_s) == meta["imu"]["samples"] == len(run.groundtruth["q_RS"])
 
 
+@pytest.mark.slow
 def test_a_parameter_varied_by_replace_is_the_command_with_that_file(tmp_path):
     p = twin.load_params()
     rough = dataclasses.replace(p, motor=dataclasses.replace(p.motor, coulomb_friction_n_m=3e-3),

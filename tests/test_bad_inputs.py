@@ -130,6 +130,7 @@ def test_dataset_config_error_found_in_a_worker_leaves_nothing_and_the_fixed_con
     assert len(json.loads((in_tmp / "ds" / "manifest.json").read_text())["runs"]) == 2
 
 
+@pytest.mark.slow
 def test_dataset_ctrl_c_says_what_was_kept_and_the_same_command_goes_on(tmp_path):
     cfg = tmp_path / "short.toml"
     cfg.write_text((PARAMS / "dataset.toml").read_text().replace("duration_s = 20.0", "duration_s = 3.0"))
@@ -360,7 +361,7 @@ def test_an_import_mapping_whose_map_is_not_a_table(in_tmp, capsys):
 
 
 def test_garbage_to_filters_evaluate(in_tmp, capsys):
-    from twin.data.evaluate import main as filters
+    from twin.filters import main as filters
 
     garbage = np.random.default_rng(18).integers(0, 256, 3000, dtype=np.uint8).tobytes()
     (in_tmp / "ds").mkdir()
@@ -396,6 +397,7 @@ def test_ctrl_c_while_the_command_is_still_importing(tmp_path):
 
 # ---- item 12: memory bounded whatever the input -------------------------------------------------
 
+@pytest.mark.slow
 def test_a_long_profile_csv_is_read_into_numbers_not_strings(tmp_path):
     import tracemalloc
 
@@ -439,6 +441,7 @@ def test_a_cached_library_is_loaded_only_if_it_is_the_users_and_unchanged(tmp_pa
         fastloop.build()
 
 
+@pytest.mark.slow
 def test_no_compiler_for_the_firmware_says_what_runs_without_one(tmp_path):
     """Issue 27: --controller firmware has no Python fallback, so its message names --controller reference
     (not --python-loop, which the twin's own loop takes); the default loop falls back and says so."""
@@ -458,6 +461,7 @@ def test_no_compiler_for_the_firmware_says_what_runs_without_one(tmp_path):
 
 # ---- issue 29, item 5: a port that streams bytes but never a frame ---------------------------------
 
+@pytest.mark.slow
 def test_capture_of_a_port_streaming_noise_ends_by_itself_and_says_so(tmp_path):
     """Bytes that never make a valid frame are silence to --idle-timeout (before, they kept it from ever firing)."""
     import threading
@@ -582,7 +586,7 @@ def _spoiled(whole_run, tmp_path, how):
 @pytest.mark.parametrize("how, say", [("cut", "last line is cut"), ("short", "rows where meta.json's cycles"),
                                       ("header", "a header and no rows"), ("nan", "at line 101")])
 def test_export_refuses_a_run_folder_that_is_not_whole(whole_run, tmp_path, capsys, how, say):
-    from twin.data.export import main as export
+    from twin.export import main as export
 
     run = _spoiled(whole_run, tmp_path, how)
     refused(capsys, export, [str(run), "--to", "mcap"], say)

@@ -70,6 +70,7 @@ def test_twin_run_refuses_to_replace_what_it_did_not_write(users_things, target)
     assert snapshot(users_things) == before
 
 
+@pytest.mark.slow
 def test_twin_run_replaces_its_own_run_folder(tmp_path):
     """Rerunning the same command keeps working: a run folder's meta.json says the twin wrote it."""
     args = ["-m", "twin.run", "--profile", "regular", "--duration", "0.5", "--quiet", "--out", "r"]
@@ -81,6 +82,7 @@ def test_twin_run_replaces_its_own_run_folder(tmp_path):
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())  # nothing left aside
 
 
+@pytest.mark.slow
 def test_compare_refuses_a_users_folder_and_replaces_its_own_report(tmp_path, users_things):
     runs = [["-m", "twin.run", "--profile", "regular", "--duration", "3", "--quiet", "--out", d] for d in ("a", "b")]
     for args in runs:
@@ -98,6 +100,7 @@ def test_compare_refuses_a_users_folder_and_replaces_its_own_report(tmp_path, us
     assert r.returncode == 2 and "which this command reads" in r.stderr and (tmp_path / "a" / "trace.csv").is_file()
 
 
+@pytest.mark.slow
 def test_calibrate_refuses_a_users_folder_before_fitting(users_things):
     before = snapshot(users_things)
     r = run(["-m", "twin.calibrate", "--out", "runs", "--chirp", "no/such/run"], users_things)
@@ -121,6 +124,7 @@ def _wait_for(predicate, timeout_s=60.0):
     assert predicate()
 
 
+@pytest.mark.slow
 def test_a_second_writer_of_one_out_is_refused_and_the_first_completes(tmp_path):
     """Issue 18, item 4: two twin.run into one --out; one is refused at once, the other's result stands."""
     first = subprocess.Popen([sys.executable, "-m", "twin.run", "--profile", "regular", "--duration", "60", "--quiet",
@@ -134,6 +138,7 @@ def test_a_second_writer_of_one_out_is_refused_and_the_first_completes(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # lock released, nothing aside
 
 
+@pytest.mark.slow
 def test_racing_writers_never_raise_and_one_result_stands(tmp_path):
     procs = [subprocess.Popen([sys.executable, "-m", "twin.run", "--profile", "regular", "--duration", "2", "--quiet",
                                "--out", "r", "--seed", str(i)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -145,6 +150,7 @@ def test_racing_writers_never_raise_and_one_result_stands(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
 
+@pytest.mark.slow
 def test_a_killed_writers_lock_and_partial_folder_are_cleaned_by_the_next(tmp_path):
     """Issue 18, item 13: a SIGKILLed streamed run leaves its lock and its partial folder; the next run of
     that --out takes the lock over and removes the folder, since its writer is gone."""
@@ -169,6 +175,7 @@ def test_an_out_under_a_file_is_refused_before_the_run(users_things, out):
     assert snapshot(users_things) == before
 
 
+@pytest.mark.slow
 def test_a_rerun_onto_its_own_outputs_needs_no_flag(tmp_path):
     """Issue 28: each command that wrote an output replaces it on a rerun; files added beside a trace keep the run
     folder the project's, so twin.run replaces it whole afterwards."""

@@ -83,6 +83,7 @@ def test_motor_mapping_inverts_the_readme_derivation():
         assert getattr(back, k) == pytest.approx(getattr(base, k), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_motor_constant_recovered_from_a_chirp(hw):
     base = plant.load_motor()
     fit = calibrate.fit_motor(hw["chirp"], base, plant.load_mount())
@@ -95,6 +96,7 @@ def test_motor_constant_recovered_from_a_chirp(hw):
     assert fit.motor.inductance_h == pytest.approx(base.inductance_h, rel=0.15)
 
 
+@pytest.mark.slow
 def test_motor_constant_recovered_from_a_closed_loop_sweep(hw):
     """The rig's identification experiment (the device plays profiles only): the sweep through the controller."""
     base, mount = plant.load_motor(), plant.load_mount()
@@ -104,6 +106,7 @@ def test_motor_constant_recovered_from_a_closed_loop_sweep(hw):
         calibrate.fit_motor(hw["regular"], base, mount)
 
 
+@pytest.mark.slow
 def test_torque_balance_reads_friction_and_cogging(hw):
     """With the true motor, the profile run's torque balance gives the friction and the cogging directly
     (3.6 % low for the friction: the 1 kHz log samples the command where the PI's gains change; fit_rig
@@ -151,6 +154,7 @@ def tiny(tmp_path_factory):
     return dict(zip(ks, fits))
 
 
+@pytest.mark.slow
 def test_rig_fit_recovers_each_parameter_within_its_uncertainty(tiny):
     base = plant.load_motor()
     for k, fit in tiny.items():
@@ -166,6 +170,7 @@ def test_rig_fit_recovers_each_parameter_within_its_uncertainty(tiny):
         assert fit.uncertainty["coulomb_friction_n_m"] < 0.2 * 1.5e-3
 
 
+@pytest.mark.slow
 def test_rig_fit_does_not_jump_for_a_tiny_change_of_the_hardware(tiny):
     """The two rigs differ by 6e-7 in K: the fits must not (issue 15: friction -6.3 % and +6.3 %, K +0.5 % and
     +1.1 % with the simulated-encoder objective; seen now 2.5 % and 0.1 %)."""
@@ -174,6 +179,7 @@ def test_rig_fit_does_not_jump_for_a_tiny_change_of_the_hardware(tiny):
     assert abs(a.torque_constant_n_m_a / b.torque_constant_n_m_a - 1) < 0.01
 
 
+@pytest.mark.slow
 def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsys):
     out = hw["root"] / "calib"
     # The profile run's clock is 7 ms late and 50 ppm fast: the torque balance reads the run's own
@@ -202,6 +208,7 @@ def test_every_perturbed_parameter_recovered_and_the_twin_comes_closer(hw, capsy
     assert "fitted: python -m twin.calibrate" in (out / "motor.toml").read_text()
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line(hw, capsys, tmp_path):
     code = run_main(_tool().main, ["--profile-run", str(hw["chirp"]), "--out", str(tmp_path / "x"), "--no-check"])
     err = capsys.readouterr().err.strip().splitlines()

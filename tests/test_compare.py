@@ -48,6 +48,7 @@ def test_align_recovers_a_known_offset_and_drift_on_a_smooth_signal():
     assert np.allclose(al.to_b_clock_s(np.array([10.0])), 10.0 / (1 + al.drift_ppm * 1e-6) - al.offset_s)
 
 
+@pytest.mark.slow
 def test_identical_runs_compare_to_exactly_zero(runs):
     _, _, al, result = compare.compare(runs["twin2"], runs["twin"])
     assert al.offset_s == 0.0 and al.drift_ppm == 0.0
@@ -59,6 +60,7 @@ def test_identical_runs_compare_to_exactly_zero(runs):
     assert result["verdict"]["passed"]
 
 
+@pytest.mark.slow
 def test_synthetic_offset_and_drift_are_recovered(runs):
     a, b, al, result = compare.compare(runs["hw"], runs["twin"])
     assert a.meta["synthetic"] and a.source == "hardware"
@@ -73,6 +75,7 @@ def test_synthetic_offset_and_drift_are_recovered(runs):
     assert not result["verdict"]["checks"]["abs_offset_s"]["passed"]  # 7 ms is past the 5 ms tolerance
 
 
+@pytest.mark.slow
 def test_cli_writes_report_metrics_and_figures(runs, capsys):
     out = runs["root"] / "cmp"
     assert run_main(compare.main, [str(runs["hw"]), str(runs["twin"]), "--out", str(out)]) == 0
@@ -95,6 +98,7 @@ def _one_line_exit_2(capsys, argv):
     return err
 
 
+@pytest.mark.slow
 def test_bad_input_one_line_exit_2(runs, capsys, tmp_path):
     other = tmp_path / "static"
     assert twin_run.main(["--profile", "static", "--duration", "3", "--out", str(other), "--quiet", "--no-imu"]) == 0
@@ -132,6 +136,7 @@ def test_tolerances_file_is_complete_and_checked(tmp_path):
         comparison.load_tolerances(bad)
 
 
+@pytest.mark.slow
 def test_rrd_side_by_side(runs, tmp_path):
     rrd = tmp_path / "pair.rrd"
     assert run_main(compare.main, [str(runs["hw"]), str(runs["twin"]), "--out", str(tmp_path / "c"), "--rrd", str(rrd)]) == 0
@@ -195,6 +200,7 @@ def test_twin_against_twin_is_on_the_shared_cycle_clock(runs):
     assert al.method == alignment.METHOD_SIGNAL and al.offset_s == 0.0 and al.drift_ppm == 0.0
 
 
+@pytest.mark.slow
 def test_nominal_twin_against_a_perturbed_foreign_clock_log(runs, perturbed, capsys, tmp_path):
     """The fit against a twin of other physics reads the slipping schedule as clock: flagged, not trusted."""
     out = tmp_path / "cmp"
@@ -214,6 +220,7 @@ def test_nominal_twin_against_a_perturbed_foreign_clock_log(runs, perturbed, cap
           f"slip hw {metrics['slip']['a']['slip_s'] * 1e3:.1f} ms vs twin {metrics['slip']['b']['slip_s'] * 1e3:.1f} ms")
 
 
+@pytest.mark.slow
 def test_calibrated_twin_recovers_the_foreign_clock(perturbed):
     """Compare -> calibrate -> compare again: against the twin of the true physics the fit is the clock."""
     _, _, al, result = compare.compare(perturbed["hw"], perturbed["calibrated"])

@@ -46,6 +46,7 @@ def csv_cells(path):
     return header.split(","), np.array([[float(c) if c else np.nan for c in line.split(",")] for line in lines])
 
 
+@pytest.mark.slow
 def test_one_or_two_workers_give_the_same_bytes_and_the_parquet_rows_are_the_csv_files(tmp_path):
     import pyarrow.parquet as pq
 
@@ -102,6 +103,7 @@ def _running(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_killed_build_resumes_to_the_same_dataset(tmp_path):
     cfg = config(tmp_path, duration_s="3.0")
     assert build(tmp_path / "whole", cfg, 4, 1) == 0
@@ -201,6 +203,7 @@ def manifest_runs(root):
     return [(root / r["folder"], root / r["imu"], root / r["trace"]) for r in json.loads((root / "manifest.json").read_text())["runs"]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wave", ["regular", "irregular"])
 def test_true_angle_matches_the_rotor_angle(test_split, wave):
     import pyarrow.parquet as pq
@@ -213,6 +216,7 @@ def test_true_angle_matches_the_rotor_angle(test_split, wave):
         np.testing.assert_allclose(truth, np.interp(t_s, trace["time_s"], trace["angle_rad"]), atol=2e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wave", ["regular", "irregular"])
 def test_kalman_beats_gyro_and_accel_alone(test_split, wave):
     results = [evaluate_run(f, seed=i, imu_parquet=p) for i, (f, p, _) in enumerate(manifest_runs(test_split[wave]))]
@@ -220,6 +224,7 @@ def test_kalman_beats_gyro_and_accel_alone(test_split, wave):
     assert rms["kalman"] < rms["gyro_only"] and rms["kalman"] < rms["accel_only"], rms
 
 
+@pytest.mark.slow
 def test_evaluate_command_prints_every_estimator(test_split):
     r = subprocess.run([sys.executable, "-m", "twin.filters", "evaluate", str(test_split["regular"])], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -272,6 +277,7 @@ def ray_cluster(tmp_path, request):
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, env=env)
 
 
+@pytest.mark.slow
 def test_ray_executor_builds_the_same_dataset(tmp_path, ray_cluster):
     cfg = config(tmp_path, duration_s="1.5")
     cmd = [sys.executable, "-m", "twin.dataset", "--runs", "3", "--config", str(cfg), "--executor", "ray", "--address", ray_cluster["address"]]
@@ -292,6 +298,7 @@ def test_ray_executor_builds_the_same_dataset(tmp_path, ray_cluster):
     assert tree_bytes(tmp_path / "ray") == tree_bytes(tmp_path / "local")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ray_cluster", [2], indirect=True)
 def test_ray_on_a_cluster_of_two_nodes_builds_the_local_dataset(tmp_path, ray_cluster):
     """The runs spread over both nodes, and the files are the local build's, byte for byte."""
@@ -313,6 +320,7 @@ def test_unknown_executor(tmp_path, capsys):
     assert "unknown executor 'slurm'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_parquet_from_the_csv_files_is_the_workers_file_and_growing_moves_splits(tmp_path, capsys):
     """A run whose Parquet files were lost gets them back from its CSVs, byte for byte; more runs re-split the old ones."""
     cfg = config(tmp_path, duration_s="1.0")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from twin import run
+from twin import export as export_command, run
 from twin.sensor import imu_config
 from twin.runfolder import hwrun
 from twin.data import dataset, export
@@ -86,9 +86,10 @@ def test_embedded_message_definitions_are_ros2s_own():
             assert text == store.generate_msgdef(msgtype, ros_version=2)[0], (store_name, msgtype)
 
 
+@pytest.mark.slow
 def test_mcap_read_back_by_rosbags_equals_the_run_folder(twin_run, tmp_path, capsys):
     out = tmp_path / "reg.mcap"
-    assert export.main([str(twin_run), "--to", "mcap", "--out", str(out)]) == 0
+    assert export_command.main([str(twin_run), "--to", "mcap", "--out", str(out)]) == 0
     assert "wrote" in capsys.readouterr().out
     msgs, types = read_mcap(out)
     assert types == {"/imu/data_raw": "sensor_msgs/msg/Imu", "/groundtruth/pose": "geometry_msgs/msg/PoseStamped",
@@ -142,7 +143,7 @@ def test_mcap_read_back_by_rosbags_equals_the_run_folder(twin_run, tmp_path, cap
 
 
 def test_mcap_of_a_hardware_run_has_what_the_folder_has(hardware_run, tmp_path, capsys):
-    assert export.main([str(hardware_run), "--to", "mcap"]) == 0  # default: beside the folder
+    assert export_command.main([str(hardware_run), "--to", "mcap"]) == 0  # default: beside the folder
     text = capsys.readouterr().out
     out = hardware_run.parent / "hw.mcap"
     assert out.is_file() and "no ground truth" in text
@@ -158,6 +159,7 @@ def test_mcap_of_a_hardware_run_has_what_the_folder_has(hardware_run, tmp_path, 
     assert np.array_equal([m.position[0] for _, m in msgs["/rotor/joint_states"]], tr["encoder_rad"])
 
 
+@pytest.mark.slow
 def test_rerun_converts_the_mcap_and_verifies_the_recording(twin_run, tmp_path):
     exe = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if exe is None:
@@ -236,7 +238,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(twin_run, tmp_path, ca
     before = sorted(p.name for p in tmp_path.rglob("*"))
     run_before = sorted(p.name for p in twin_run.parent.iterdir())
     for argv, said in cases:
-        assert run_main(export.main, argv) == 2
+        assert run_main(export_command.main, argv) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and said in err, (argv, err)
     # The command itself, in a process of its own.
@@ -246,6 +248,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(twin_run, tmp_path, ca
     assert sorted(p.name for p in twin_run.parent.iterdir()) == run_before
 
 
+@pytest.mark.slow
 def test_dataset_export_mcap_matches_its_parquet_and_any_number_of_workers(tmp_path):
     import pyarrow.parquet as pq
 

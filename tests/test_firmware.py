@@ -146,6 +146,7 @@ def test_header_is_generated_from_the_assets(replay_exe):
     assert scalar("TWIN_ENCODER_STEP_RAD") == f32(load_encoder().step_rad)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(RECORDINGS))
 def test_replay_of_twin_recordings_matches(name, replay_exe, tmp_path):
     table, counts = recording(name)
@@ -177,6 +178,7 @@ def test_replay_of_edge_cases_matches(name, replay_exe, tmp_path):
         assert idx[-1] == len(table) - 1 and c["slip_cycles"][-1] > 0  # every step, some waiting on er_th
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(RECORDINGS) + sorted(fr.edge_cases()))
 def test_target_code_on_qemu_is_bit_identical_to_the_host_build(name, replay_exe, tmp_path):
     """The core compiled for the Cortex-M4F (the firmware's flags), run on QEMU's

@@ -36,6 +36,7 @@ def _readings(profile: str, axis: str, seed: int) -> np.ndarray:
 FEEDFORWARD = {"friction_ff": 0.002 / 0.184, "cogging_ff": 0.0015 / 0.184, "cogging_ff_poles": 264.0, "cogging_ff_phase_rad": 0.7}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("feedforward", [False, True])
 def test_the_firmware_steps_and_commands_as_the_python_port(feedforward):
     import dataclasses
@@ -83,6 +84,7 @@ def _run(tmp_path, name, *args):
     return r, out
 
 
+@pytest.mark.slow
 def test_a_run_with_the_firmware_in_the_loop_tracks_as_the_reference(tmp_path):
     ref, ref_out = _run(tmp_path, "ref")
     fw, fw_out = _run(tmp_path, "fw", "--controller", "firmware")

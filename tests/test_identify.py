@@ -88,12 +88,14 @@ def check_against_eq16(result, label):
     assert result.model.dc_gain_rad_s_per_unit == pytest.approx(EQ16.b0 / EQ16.a0, rel=0.02)
 
 
+@pytest.mark.slow
 def test_chirp_stays_reasonable(chirp_run):
     _, _, angle, rate = chirp_run
     assert np.max(np.abs(angle)) < 1.0  # rad
     assert 2.0 < np.max(np.abs(rate)) < 3.5  # rad/s
 
 
+@pytest.mark.slow
 def test_fit_of_the_twins_chirp_gives_eq16(chirp_run):
     folder, _, _, _ = chirp_run
     trace = identify.load_trace(folder)
@@ -104,6 +106,7 @@ def test_fit_of_the_twins_chirp_gives_eq16(chirp_run):
     assert result.rms_residual_rad_s < 1e-3
 
 
+@pytest.mark.slow
 def test_fit_of_the_shipped_rigs_chirp_still_gives_eq16(tmp_path):
     """With the shipped friction, cogging and encoder noise the sweep still
     identifies as eq. (16), as the paper's rig did (within 5 % and 3 deg over
@@ -114,6 +117,7 @@ def test_fit_of_the_shipped_rigs_chirp_still_gives_eq16(tmp_path):
     assert result.rms_residual_rad_s > 1e-3  # friction and cogging do show
 
 
+@pytest.mark.slow
 def test_fit_from_the_encoder_when_the_rate_is_empty(chirp_run):
     _, no_rate, _, _ = chirp_run
     trace = identify.load_trace(no_rate / "trace.csv")
@@ -126,6 +130,7 @@ def test_fit_from_the_encoder_when_the_rate_is_empty(chirp_run):
     assert result.rms_residual_rad_s == pytest.approx(expected, rel=0.1)
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_model_from_noisy_data():
     """A model with its poles inside the band, so every coefficient is identifiable."""
     truth = identify.SecondOrderModel(b0=9870.0, a1=31.4, a0=987.0)  # 5 Hz, damping 0.5, gain 10
@@ -178,6 +183,7 @@ def run_tool(*args, cwd=None):
                           env=env, cwd=cwd, timeout=120)
 
 
+@pytest.mark.slow
 def test_tool_fits_a_run_folder(chirp_run, tmp_path):
     folder, _, _, _ = chirp_run
     out_json, out_png = tmp_path / "fit.json", tmp_path / "fig7.png"
@@ -192,6 +198,7 @@ def test_tool_fits_a_run_folder(chirp_run, tmp_path):
     assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_tool_help():
     done = run_tool("--help")
     assert done.returncode == 0 and "eq. (16)" in done.stdout
@@ -205,6 +212,7 @@ def one_line_error(done):
     return lines[0]
 
 
+@pytest.mark.slow
 def test_tool_bad_input_is_one_line(tmp_path):
     assert "no such file" in one_line_error(run_tool(tmp_path / "absent"))
     no_command = tmp_path / "no_command"

@@ -31,6 +31,7 @@ print(json.dumps(sorted(sys.modules)))
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not iir.compiled(), reason="without a C compiler the IMU filters fall back on scipy.signal")
 def test_main_command_imports_nothing_heavy(tmp_path):
     r = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path / "run")], capture_output=True, text=True)

@@ -324,6 +324,7 @@ def test_same_seed_same_bytes_another_seed_different(params):
     assert not np.array_equal(a.gyro_bias_rad_s[0], c.gyro_bias_rad_s[0])
 
 
+@pytest.mark.slow
 def test_chunking_does_not_change_a_bit(params):
     whole = run_default(params, 5)
     for chunk in (7, 97, 10000):

@@ -102,6 +102,7 @@ def test_fixed_values_replace_the_draws_and_leave_the_other_draws_alone():
     assert m[0, 1] == 3.0e-3 and m[2, 1] == -3.0e-3 and not np.diag(m).any()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis, hinge", [("pitch", 1), ("roll", 0)])
 def test_every_identifiable_parameter_recovered_within_10_pct(hw, axis, hinge):
     fit = _fit(hw[axis])
@@ -131,6 +132,7 @@ def test_every_identifiable_parameter_recovered_within_10_pct(hw, axis, hinge):
         assert np.isfinite(est.std_error[est.identified]).all() and np.isnan(est.std_error[~est.identified]).all()
 
 
+@pytest.mark.slow
 def test_fitted_file_brings_the_twin_closer_to_the_hardware(hw, capsys):
     out = hw["root"] / "calib"
     code = run_main(_tool().main, ["--static-poses", str(hw["pitch"]), "--out", str(out)])
@@ -157,6 +159,7 @@ def test_fitted_file_brings_the_twin_closer_to_the_hardware(hw, capsys):
     assert result["imu_residuals"]["accel_x"]["rms"] < 0.01  # m/s^2: 0.15 of bias and 2 % of g before
 
 
+@pytest.mark.slow
 def test_a_run_without_static_poses_is_one_clear_line(hw, capsys, tmp_path):
     moving = tmp_path / "regular"
     assert twin_run.main(["--profile", "regular", "--duration", "4", "--out", str(moving), "--quiet"]) == 0

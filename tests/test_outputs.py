@@ -188,6 +188,7 @@ except Exception as e:
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["folder", "file"])
 def test_two_writers_of_one_new_output_exactly_one_writes(tmp_path, kind):
     procs = [subprocess.Popen([sys.executable, "-c", _HOLD, kind, str(tmp_path / "out"), "1.0"], stdout=subprocess.PIPE,

@@ -1,10 +1,12 @@
 """`python -m twin.paper` writes every figure and Table III with the paper's values beside the twin's."""
 
 import json
+import pytest
 
 from twin import paper
 
 
+@pytest.mark.slow
 def test_paper_reproduction_small_ensemble(tmp_path, capsys):
     out = tmp_path / "paper"
     assert paper.main(["--out", str(out), "--runs", "2"]) == 0

@@ -23,6 +23,7 @@ def reference_solution(axis, excitation, t_eval):
     return sol.y  # rows: h, theta, h', theta'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", ship.AXES)
 @pytest.mark.parametrize("wave", profile.PROFILE_KINDS)
 def test_table_matches_solve_ivp_to_1e_minus_6_rad(axis, wave):

@@ -12,6 +12,7 @@ def run(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "twin.profile", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_writes_table_metadata_and_plot(tmp_path):
     out, png = tmp_path / "p.csv", tmp_path / "p.png"
     r = run("--wave", "irregular", "--axis", "roll", "--seed", "3", "--duration", "5", "--out", str(out), "--plot", str(png))
@@ -34,6 +35,7 @@ def test_same_seed_same_bytes(tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
+@pytest.mark.slow
 def test_user_csv_is_resampled(tmp_path):
     src = tmp_path / "ship_log.csv"
     t = np.arange(0, 5, 0.04)  # a 25 Hz log
@@ -60,6 +62,7 @@ BAD = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_input_gives_one_line_and_exit_2(tmp_path, case):
     text, message = BAD[case]

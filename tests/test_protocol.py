@@ -177,6 +177,7 @@ def _decode_or_error(data: bytes):
 MSG_IDS = sorted(P.MESSAGE_TYPES)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.binary(max_size=300))
 def test_fuzz_decoder(data):
@@ -208,6 +209,7 @@ def _floats(msg):
             yield from (x for x in v if isinstance(x, float))
 
 
+@pytest.mark.slow
 @settings(max_examples=500, deadline=None, database=None)
 @given(st.lists(st.binary(max_size=80), max_size=8), st.lists(st.tuples(st.integers(0, 10_000), st.integers(0, 255)), max_size=6))
 def test_fuzz_stream_decoder(chunks, flips):

@@ -54,6 +54,7 @@ def undelivered(sent: list[dict]) -> list[dict]:
     return [r for r in sent if r["fault"] in UNDELIVERED]
 
 
+@pytest.mark.slow
 def test_reconnect_bridges_an_unplug(unplugging_device, tmp_path, capsys):
     dev = unplugging_device()
     link = tmp_path / "dev"
@@ -175,6 +176,7 @@ def test_link_refuses_what_is_not_a_pty_link(tmp_path, name, message):
     assert {p.name: snapshot(p) for p in tmp_path.iterdir()} == before  # untouched, and no rec.csv made
 
 
+@pytest.mark.slow
 def test_link_replaces_a_stale_pty_link(tmp_path):
     link = tmp_path / "dev"
     link.symlink_to("/dev/pts/999999")  # what a killed virtual device leaves
@@ -193,6 +195,7 @@ def test_record_refuses_an_existing_file_or_link(tmp_path, name):
     assert not Path("/nonexistent/disk/file").exists()
 
 
+@pytest.mark.slow
 def test_record_is_a_new_file_kept_as_written(tmp_path):
     r = device_cli(tmp_path, "--record", "rec.csv")
     assert r.returncode == 0, r.stderr

@@ -21,6 +21,7 @@ def test_grid_takes_every_combination_and_a_zero_cogging_once():
     assert len(robustness.paper_cases(range(10))) == 2 + 2 * 10
 
 
+@pytest.mark.slow
 def test_the_ideal_plant_holds_the_paper_bound_and_strong_friction_stops_the_rig():
     case = robustness.Case("pitch", "regular")
     ideal = robustness.track(case, robustness.Disturbance())
@@ -31,6 +32,7 @@ def test_the_ideal_plant_holds_the_paper_bound_and_strong_friction_stops_the_rig
     assert not robustness.holds(stuck) and stuck["slip_s"] > 0.1
 
 
+@pytest.mark.slow
 def test_the_command_writes_its_table_and_refuses_a_foreign_folder(tmp_path, capsys):
     out = tmp_path / "study"
     args = ["--out", str(out), "--seeds", "0", "--friction-mnm", "0", "--cogging-mnm", "0", "--noise-mrad", "0", "--workers", "1"]
@@ -62,6 +64,7 @@ def test_hold_error_is_the_largest_error_of_settled_holds():
     assert np.isnan(robustness.hold_error_rad(t, t * 0.1, err))  # always moving: no holds
 
 
+@pytest.mark.slow
 def test_the_static_pose_profile_holds_on_the_ideal_plant_and_not_at_the_grids_corner():
     case = robustness.static_pose_cases()[0]
     ideal = robustness.track(case, robustness.Disturbance())

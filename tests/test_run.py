@@ -25,6 +25,7 @@ def regular_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_run_folder_contract(regular_run):
     out = regular_run
     meta = json.loads((out / "meta.json").read_text())
@@ -60,6 +61,7 @@ def test_run_folder_contract(regular_run):
     np.testing.assert_allclose(np.gradient(angle, t)[5:-5], rate[5:-5], atol=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", ["pitch", "roll"])
 @pytest.mark.parametrize("wave", ["regular", "irregular"])
 def test_maxe_below_the_papers_0_012_rad(tmp_path, axis, wave):

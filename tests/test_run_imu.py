@@ -166,6 +166,7 @@ def test_unknown_key_in_imu_file(tmp_path, capsys):
     assert "unknown key 'gyro_colour'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_static_run_allan_recovers_the_noise(tmp_path):
     # A 100 s static run with the Gauss-Markov term off and a random walk large
     # enough to dominate it: the white/walk crossing tau = sqrt(3) N / K is 0.1 s,

@@ -11,6 +11,7 @@ from twin.params import default_path, set_keys
 from twin.table3_fit import main as fit_main
 
 
+@pytest.mark.slow
 def test_ensemble_of_one_is_twin_run(tmp_path):
     # One repeat of seed 0 is exactly `python -m twin.run --profile regular` on the same rig (the other path to Table III's metrics).
     rows = table3.ensemble_rows(1.0e-3, [("regular", "pitch")], repeats=1)
@@ -26,6 +27,7 @@ def test_ensemble_of_one_is_twin_run(tmp_path):
         assert rows[("regular", "pitch")][m] == pytest.approx(meta["tracking"][m], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_friction():
     # A "hardware" Table III made by the twin itself at 1.5 mN m: the fit must pick 1.5 among its neighbours,
     # and the rows it predicts for roll must be that hardware's roll rows.

@@ -160,6 +160,7 @@ def calibration(rig):
             "motor_summary": json.loads((motor_out / "calibration.json").read_text())}
 
 
+@pytest.mark.slow
 def test_capture_is_synthetic_and_on_the_cycle_clock(rig):
     meta = json.loads((rig["hw"] / "meta.json").read_text())
     assert meta["source"] == "hardware" and meta["device"]["device_kind"] == P.DEVICE_VIRTUAL
@@ -171,6 +172,7 @@ def test_capture_is_synthetic_and_on_the_cycle_clock(rig):
     assert sweep["synthetic"]["perturbations"] == rig["perturbations"] and sweep["profile"] == "sweep"
 
 
+@pytest.mark.slow
 def test_compare_on_the_shared_cycle_clock(rig, capsys):
     out = rig["root"] / "cmp"
     assert run_main(compare.main, [str(rig["hw"]), str(rig["twin"]), "--out", str(out)]) == 0
@@ -202,6 +204,7 @@ def test_compare_on_the_shared_cycle_clock(rig, capsys):
           f"slip hw {slip_hw * 1e3:.1f} ms, twin {slip_twin * 1e3:.1f} ms")
 
 
+@pytest.mark.slow
 def test_calibration_recovers_friction(calibration):
     fitted = calibration["friction"].coulomb_friction_n_m
     assert calibration["summary"]["synthetic"]  # the capture's label reaches the calibration
@@ -209,6 +212,7 @@ def test_calibration_recovers_friction(calibration):
     assert fitted == pytest.approx(FRICTION_N_M, rel=0.10)  # issue 8: within 10 %
 
 
+@pytest.mark.slow
 def test_calibration_recovers_the_motor_constant(calibration):
     assert calibration["motor_summary"]["synthetic"] and "model" in calibration["motor_summary"]["rig"]
     k, truth = calibration["motor"].torque_constant_n_m_a, plant.load_motor().torque_constant_n_m_a * K_FACTOR
@@ -216,6 +220,7 @@ def test_calibration_recovers_the_motor_constant(calibration):
     assert k == pytest.approx(truth, rel=0.10)  # issue 8: within 10 %
 
 
+@pytest.mark.slow
 def test_calibration_recovers_the_gyro_noise(calibration):
     truth = imu_config.load_imu().gyro_noise_density_rad_s_rthz[0] * GYRO_NOISE_FACTOR
     fitted = calibration["imu"].gyro_noise_density_rad_s_rthz

@@ -148,6 +148,7 @@ def run_capture(port: str, out: Path, *extra: str) -> int:
 
 # ---- the acceptance test: clean link, real time, the commands as a user types them ---------------
 
+@pytest.mark.slow
 def test_end_to_end_real_time_clean_link(device_factory, tmp_path):
     dev = device_factory(speed=1.0, process=True)
     tool = lambda name, *args: subprocess.run([sys.executable, "-m", f"twin.{name}", *args], cwd=tmp_path,  # noqa: E731
@@ -190,6 +191,7 @@ def test_end_to_end_real_time_clean_link(device_factory, tmp_path):
 
 # ---- faults -----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flags, fault", [(("--corrupt-every", "97"), "corrupt"), (("--drop-every", "101"), "drop")])
 def test_corrupted_and_dropped_frames(device_factory, tmp_path, flags, fault):
     dev = device_factory(*flags, "--seed", "3")
@@ -212,6 +214,7 @@ def test_corrupted_and_dropped_frames(device_factory, tmp_path, flags, fault):
     assert c["telemetry_frames"] == 5000 - faults[fault] and c["device_duration_s"] == pytest.approx(5.0)
 
 
+@pytest.mark.slow
 def test_time_offset(device_factory, tmp_path):
     dev = device_factory("--time-offset", "0.5", "--time-offset-at", "2")
     upload_profile(dev.path)
@@ -227,6 +230,7 @@ def test_time_offset(device_factory, tmp_path):
     assert len(t) == 5000
 
 
+@pytest.mark.slow
 def test_clock_drift(device_factory, tmp_path):
     # The device in a process of its own, as a user runs it, and no garbage collection in this one while it
     # captures: a collection late in a long test session stalls the capture's reads by tens of ms, which
@@ -256,6 +260,7 @@ def test_clock_drift(device_factory, tmp_path):
     assert m["fault_counts"]["clock_drift"] == 1
 
 
+@pytest.mark.slow
 def test_disconnect_mid_stream(device_factory, tmp_path, capsys):
     dev = device_factory("--disconnect-after", "2.5")
     upload_profile(dev.path)

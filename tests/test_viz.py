@@ -130,6 +130,7 @@ def pair(twin_run, tmp_path_factory):
     return hw, rrd
 
 
+@pytest.mark.slow
 def test_single_run_recording(twin_run):
     rrd = twin_run / "run.rrd"
     verify(rrd)
@@ -182,6 +183,7 @@ def test_single_run_recording(twin_run):
     assert "/twin/rig" in origins["3D"] and "/twin/controller/angle_rad" in origins["TimeSeries"]
 
 
+@pytest.mark.slow
 def test_side_by_side_recording(twin_run, pair):
     hw, rrd = pair
     verify(rrd)
@@ -215,6 +217,7 @@ def test_side_by_side_recording(twin_run, pair):
     assert "/" in origins["3D"]
 
 
+@pytest.mark.slow
 def test_saturated_samples_are_marked(twin_run, tmp_path):
     from twin.viewing import viz
 
@@ -239,6 +242,7 @@ def test_saturated_samples_are_marked(twin_run, tmp_path):
     assert "/twin/imu/accel_m_s2/x/saturated" not in rec
 
 
+@pytest.mark.slow
 def test_hardware_run_with_nothing_optional(twin_run, tmp_path):
     """No IMU files, no profile.csv, no parameters: the recording has the controller and the rotor, no error."""
     from twin.viewing import viz
@@ -342,6 +346,7 @@ def test_slip_matches_the_controller_on_a_slipping_run(tmp_path):
     assert np.nanmin(slip) > -1e-9 and np.all(np.diff(slip) > -1e-9)
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line(twin_run, tmp_path, capsys):
     not_a_run = tmp_path / "plain"
     not_a_run.mkdir()

@@ -1,21 +1,16 @@
-"""`python -m twin.filters evaluate DIR`: the baseline estimators against ground truth.
+"""The baseline estimators against ground truth, over a dataset's split or one run (`python -m twin.filters evaluate`).
 
-DIR is a dataset (its manifest.json's test split is evaluated) or one run folder.
-Prints, per estimator and wave type, the RMS and maximum angle error [rad].
+evaluate(DIR) gives, per wave type and estimator, the RMS and maximum angle error [rad].
 """
 
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from twin.data import filters
-from twin.cli import Parser
-from twin.output import claim_file
 from twin.errors import InputError
 from twin.runfolder.runs import read_meta
 
@@ -129,40 +124,24 @@ def dataset_runs(root: Path, split: str) -> list[tuple[Path, str, Path | None]]:
     return chosen
 
 
-def main(argv=None) -> int:
-    parser = Parser(description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    ev = sub.add_parser("evaluate", help="RMS and max error of each baseline over a dataset's split or a run")
-    ev.add_argument("dir", help="dataset folder (manifest.json) or run folder")
-    ev.add_argument("--split", default="test", help="train, validation or test (default test)")
-    ev.add_argument("--json", default=None, help="also write the results to this JSON file")
-    args = parser.parse_args(argv)
-    root = Path(args.dir)
-    if args.json:
-        claim_file(args.json)  # before the evaluation: a file of the user's there is refused
-    runs = dataset_runs(root, args.split)
+def evaluate(root: str | Path, split: str = "test", progress=None) -> dict[str, dict[str, dict[str, float]]]:
+    """{wave: {estimator: {rms_rad, max_rad, runs}}} over a dataset's split (or one run folder).
+
+    RMS over the runs' RMS errors (root of the mean square), max over their maxima;
+    progress(done, total), if given, after each run.
+    """
+    runs = dataset_runs(Path(root), split)
     by_wave: dict[str, dict[str, list]] = {}
-    t0 = time.perf_counter()
     for i, (folder, wave, imu_parquet) in enumerate(runs, 1):
         res = evaluate_run(folder, seed=i, imu_parquet=imu_parquet)
         for name, m in res.items():
             by_wave.setdefault(wave, {}).setdefault(name, []).append(m)
-        if sys.stderr.isatty():
-            print(f"\r  evaluated {i}/{len(runs)} runs ({time.perf_counter() - t0:.0f} s)", end="", file=sys.stderr, flush=True)
-    if sys.stderr.isatty():
-        print(file=sys.stderr)
-    table = {}
-    print(f"{'wave':10s} {'estimator':14s} {'runs':>5s} {'RMS [rad]':>11s} {'max [rad]':>11s}")
+        if progress is not None:
+            progress(i, len(runs))
+    table: dict[str, dict[str, dict[str, float]]] = {}
     for wave, per in sorted(by_wave.items()):
         for name in filters.ESTIMATORS:
             ms = per[name]
-            rms = float(np.sqrt(np.mean([m["rms_rad"] ** 2 for m in ms])))
-            mx = float(max(m["max_rad"] for m in ms))
-            table.setdefault(wave, {})[name] = {"rms_rad": rms, "max_rad": mx, "runs": len(ms)}
-            print(f"{wave:10s} {name:14s} {len(ms):5d} {rms:11.5f} {mx:11.5f}")
-    if args.json:
-        from twin.runfolder.csvio import write_json
-
-        write_json(args.json, table)
-        print(f"wrote {args.json}")
-    return 0
+            table.setdefault(wave, {})[name] = {"rms_rad": float(np.sqrt(np.mean([m["rms_rad"] ** 2 for m in ms]))),
+                                                "max_rad": float(max(m["max_rad"] for m in ms)), "runs": len(ms)}
+    return table

@@ -1,7 +1,6 @@
-"""`python -m twin.export`: a run folder as ROS 2 MCAP or as a MATLAB .mat file (docs/exports.md).
+"""A run folder as ROS 2 MCAP or as a MATLAB .mat file (docs/exports.md); `python -m twin.export` is its command.
 
-    python -m twin.export runs/regular_pitch_s0 --to mcap          # -> runs/regular_pitch_s0.mcap
-    python -m twin.export runs/hw1 --to mat --out hw1.mat
+    out, content, counts = export(run_dir, "mcap")        # -> RUN.mcap beside the run folder
 
 Twin runs and hardware run folders alike: what a folder lacks (a hardware
 run's ground truth, the IMU of a run without one) is left out of the file,
@@ -14,14 +13,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from twin.runfolder import layout, rundata
-from twin.cli import Parser
 from twin.output import atomic_file, claim_file
 from twin.errors import InputError
 from twin.params import path_arg
@@ -189,24 +186,3 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, progres
     out = claim_file(out, inputs=(run_dir,))  # before it is read
     content = read_folder(run_dir, allow_partial)
     return out, content, write(content, fmt, out, progress)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = Parser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", help="a run folder (python -m twin.run, a capture or an imported log)")
-    parser.add_argument("--to", required=True, help="mcap (ROS 2 messages) or mat (MATLAB v5 struct)")
-    parser.add_argument("--out", default=None, help="the file to write (default: RUN.mcap or RUN.mat beside the run folder); a file of the user's is never replaced")
-    parser.add_argument("--partial", action="store_true",
-                        help="export a run folder whose files are cut short as far as they go, the output marked partial")
-    args = parser.parse_args(argv)
-    tty = sys.stderr.isatty()
-    show = (lambda done: print(f"\r  twin.export: {done:4.0%}", end="", file=sys.stderr, flush=True)) if tty else None
-    out, content, counts = export(args.run, args.to, args.out, show, allow_partial=args.partial)
-    if tty and args.to == "mcap":
-        print(file=sys.stderr)
-    print(f"wrote {out}  (" + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")")
-    if content.lacks():
-        print(f"{content.path} has no {', '.join(content.lacks())}: left out of {out.name}")
-    for why in content.partial:
-        print(f"partial: {why}")
-    return 0
