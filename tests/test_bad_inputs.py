@@ -272,7 +272,7 @@ def test_blank_lines_do_not_shift_the_reported_line(in_tmp, capsys):
 
 def _seed_commands():
     from twin.hardware.capture import main as capture
-    from twin.hardware.import_log import main as import_log
+    from twin.import_log import main as import_log
     from twin.hardware.upload import main as upload
     from twin.hardware.virtual_device import main as virtual_device
 
@@ -352,7 +352,7 @@ def test_a_dataset_out_that_is_a_file(in_tmp, capsys):
 
 
 def test_an_import_mapping_whose_map_is_not_a_table(in_tmp, capsys):
-    from twin.hardware.import_log import main as import_log
+    from twin.import_log import main as import_log
 
     (in_tmp / "log.csv").write_text("time_s,theta\n0,0\n0.01,0.001\n")
     (in_tmp / "m.toml").write_text("map = 3\n")

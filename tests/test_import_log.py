@@ -7,6 +7,7 @@ import pytest
 import scipy.io
 
 from twin.sensor import imu_config
+from twin import import_log as import_log_command
 from twin.hardware import import_log
 from twin.cli import run_main
 from twin.runfolder.runs import TRACE_COLUMNS
@@ -33,7 +34,7 @@ def test_csv_with_mapping_and_scales(tmp_path, log):
     out = tmp_path / "run"
     argv = [str(path), "--out", str(out), "--map", "time_s=time_ms", "--scale", "time_s=0.001", "--map",
             "encoder_rad=angle_deg", "--scale", f"encoder_rad={np.pi / 180!r}", "--map", "step_index=step", "--map", "command=u"]
-    assert import_log.main(argv) == 0
+    assert import_log_command.main(argv) == 0
     tr = read_trace(out)
     assert tuple(tr.dtype.names) == TRACE_COLUMNS
     np.testing.assert_allclose(tr["time_s"], log["t"], atol=1e-12)
@@ -55,7 +56,7 @@ def test_mat_struct_matrix_columns_and_imu_counts(tmp_path, log):
     argv = [str(path), "--out", str(out), "--map", "time_s=t", "--map", "encoder_rad=rig.data(:,2)",
             "--map", "command=rig.data(:,3)", "--profile", "regular", "--profile-duration", "2"]
     argv += [x for i, n in enumerate(names) for x in ("--map", f"{n}_count=rig.imu.raw(:,{i + 1})")]
-    assert import_log.main(argv) == 0
+    assert import_log_command.main(argv) == 0
     tr = read_trace(out)
     np.testing.assert_allclose(tr["encoder_rad"], log["theta"])
     raw = np.loadtxt(out / "mav0/imu0/raw.csv", delimiter=",", skiprows=1)
@@ -68,9 +69,9 @@ def test_mat_struct_matrix_columns_and_imu_counts(tmp_path, log):
 def test_identity_mapping_and_list(tmp_path, capsys):
     path = tmp_path / "rig.csv"
     path.write_text("time_s,encoder_rad,command\n0,0.1,0\n0.01,0.2,1\n0.02,0.3,\n")
-    assert import_log.main([str(path), "--list"]) == 0
+    assert import_log_command.main([str(path), "--list"]) == 0
     assert "encoder_rad" in capsys.readouterr().out
-    assert import_log.main([str(path), "--out", str(tmp_path / "r"), "--zero-time"]) == 0
+    assert import_log_command.main([str(path), "--out", str(tmp_path / "r"), "--zero-time"]) == 0
     tr = read_trace(tmp_path / "r")
     np.testing.assert_allclose(tr["encoder_rad"], [0.1, 0.2, 0.3])
     assert np.isnan(tr["command"][2])
@@ -88,7 +89,7 @@ def test_identity_mapping_and_list(tmp_path, capsys):
 def test_bad_csv_input_one_line(tmp_path, capsys, content, args, message):
     path = tmp_path / "rig.csv"
     path.write_text(content)
-    assert run_main(import_log.main, [str(path), "--out", str(tmp_path / "r"), *args]) == 2
+    assert run_main(import_log_command.main, [str(path), "--out", str(tmp_path / "r"), *args]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "r").exists()
@@ -101,10 +102,10 @@ def test_bad_mat_input(tmp_path, capsys):
                           (["--map", "time_s=m(:,4)"], "no column 4"),
                           (["--map", "time_s=s.x"], "no variable 's.x' (s has: t)"),
                           (["--map", "time_s=m[1]"], "use name, struct.field or name(:,K)")):
-        assert run_main(import_log.main, [str(path), "--out", str(tmp_path / "r"), *args]) == 2
+        assert run_main(import_log_command.main, [str(path), "--out", str(tmp_path / "r"), *args]) == 2
         assert message in capsys.readouterr().err
     # A v7.3 file's header (HDF5 behind a 128-byte MATLAB header, version 0x0200).
     (tmp_path / "v73.mat").write_bytes(b"MATLAB 7.3 MAT-file".ljust(116) + bytes(8) + b"\x00\x02IM" + bytes(512))
-    assert run_main(import_log.main, [str(tmp_path / "v73.mat"), "--out", str(tmp_path / "r")]) == 2
+    assert run_main(import_log_command.main, [str(tmp_path / "v73.mat"), "--out", str(tmp_path / "r")]) == 2
     assert "MATLAB v7.3 (HDF5) file" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()

@@ -24,6 +24,7 @@ targets, in SI units or in counts; counts are scaled with the --imu-params range
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -32,7 +33,6 @@ import numpy as np
 
 from twin.sensor import imu_config
 from twin.runfolder import hwrun, runs
-from twin.cli import Parser, seed as seed_arg
 from twin.output import claim_folder
 from twin.csvread import read_rows
 from twin.errors import InputError
@@ -215,45 +215,46 @@ def _plain_sources(log) -> list[str]:
     return log.header if isinstance(log, CsvLog) else [k for k, v in log.data.items() if not isinstance(v, dict)]
 
 
-# ---- command line -------------------------------------------------------------------------------
+# ---- the import ----------------------------------------------------------------------------------
 
-def parse_args(argv):
-    parser = Parser(description=__doc__.splitlines()[0])
-    parser.add_argument("log", help="the log: a .csv (header line) or a MATLAB .mat file")
-    parser.add_argument("--out", default=None, help="run folder to write")
-    parser.add_argument("--map", action="append", default=[], metavar="TARGET=SOURCE", help="which log column holds a target (repeatable)")
-    parser.add_argument("--scale", action="append", default=[], metavar="TARGET=FACTOR", help="multiply a column into the target's unit")
-    parser.add_argument("--mapping", default=None, help="TOML file with [map] and [scale] tables")
-    parser.add_argument("--list", action="store_true", help="list the log's columns (sources) and the targets, and exit")
-    parser.add_argument("--zero-time", action="store_true", help="shift time_s to start at 0")
-    parser.add_argument("--axis", default="pitch", help="pitch or roll (IMU mounting; a named profile's axis); default pitch")
-    parser.add_argument("--profile", default=None, help="the profile the rig ran (as for python -m twin.upload), for profile.csv")
-    parser.add_argument("--profile-duration", type=float, default=None, help="seconds of a named profile")
-    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of a named irregular profile (default 0)")
-    parser.add_argument("--encoder-bits", type=int, default=14, help="encoder resolution for encoder_count (default 14, AS5048A)")
-    parser.add_argument("--imu-params", default=None, help="MAX21100 TOML: ranges for counts and sensor.yaml")
-    parser.add_argument("--mount-params", default=None, help="mount TOML for T_BS (default assets/params/mount.toml)")
-    return parser.parse_args(argv)
+@dataclasses.dataclass(frozen=True)
+class ImportSettings:
+    """How a log becomes a hardware run folder (python -m twin.import_log's options)."""
+
+    out: str | Path  # the run folder to write
+    map: tuple[str, ...] = ()  # TARGET=SOURCE pairs
+    scale: tuple[str, ...] = ()  # TARGET=FACTOR pairs
+    mapping: str | Path | None = None  # a TOML file with [map] and [scale]
+    zero_time: bool = False  # shift time_s to start at 0
+    axis: str = "pitch"
+    profile: str | None = None  # the profile the rig ran, for profile.csv
+    profile_duration: float | None = None
+    seed: int = 0
+    encoder_bits: int = 14  # AS5048A
+    imu_params: str | Path | None = None
+    mount_params: str | Path | None = None
 
 
-def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
-    log = open_log(a.log)
-    if a.list:
-        print(f"{a.log}: sources")
-        for s in log.sources():
-            print(f"  {s}")
-        print("targets: " + ", ".join(TARGETS))
-        return 0
-    if a.out is None:
-        raise InputError("--out DIR is required (or --list)")
-    claim_folder(a.out, inputs=(a.log,))  # before the log is read
+@dataclasses.dataclass(frozen=True)
+class Imported:
+    """What import_log wrote."""
+
+    out: Path
+    rows: int
+    span_s: float
+    columns: tuple[str, ...]  # the trace columns besides time_s
+    imu_samples: int | None  # None: no IMU in the log
+
+
+def import_log(log: CsvLog | MatLog, log_path: str | Path, s: ImportSettings) -> Imported:
+    """Write the hardware run folder of an opened log (open_log(log_path)); refused before any work if s.out is not free."""
+    claim_folder(s.out, inputs=(log_path,))  # before the log is read
     from twin.sea.ship import check_axis
 
-    check_axis(a.axis)
-    if not 1 <= a.encoder_bits <= 30:
-        raise InputError(f"--encoder-bits must lie in 1..30, got {a.encoder_bits}")
-    mapping, scale = build_mapping(log, parse_pairs(a.map, "map"), parse_pairs(a.scale, "scale"), a.mapping)
+    check_axis(s.axis)
+    if not 1 <= s.encoder_bits <= 30:
+        raise InputError(f"--encoder-bits must lie in 1..30, got {s.encoder_bits}")
+    mapping, scale = build_mapping(log, parse_pairs(s.map, "map"), parse_pairs(s.scale, "scale"), s.mapping)
     cols = {t: log.column(src) * scale.get(t, 1.0) for t, src in mapping.items()}
     n = len(cols["time_s"])
     for t, v in cols.items():
@@ -261,22 +262,22 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(f"{mapping[t]} has {len(v)} values, {mapping['time_s']} (time_s) has {n}")
     t = cols["time_s"]
     if n < 2:
-        raise InputError(f"{a.log}: need at least 2 rows, got {n}")
+        raise InputError(f"{log_path}: need at least 2 rows, got {n}")
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise InputError(f"{a.log}: time_s ({mapping['time_s']}) is missing or not finite at row {bad[0] + 1}")
+        raise InputError(f"{log_path}: time_s ({mapping['time_s']}) is missing or not finite at row {bad[0] + 1}")
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
-        raise InputError(f"{a.log}: time_s ({mapping['time_s']}) is not strictly increasing at row {bad[0] + 2}")
-    if a.zero_time:
+        raise InputError(f"{log_path}: time_s ({mapping['time_s']}) is not strictly increasing at row {bad[0] + 2}")
+    if s.zero_time:
         cols["time_s"] = t = t - t[0]
     if "encoder_count" in cols:
         enc = cols.pop("encoder_count")
         ok = np.isfinite(enc)
         rad = np.full(n, np.nan)
-        rad[ok] = hwrun.encoder_rad(enc[ok].astype(np.int64), a.encoder_bits)
+        rad[ok] = hwrun.encoder_rad(enc[ok].astype(np.int64), s.encoder_bits)
         cols["encoder_rad"] = rad
-    params = imu_config.load_imu(a.imu_params)
+    params = imu_config.load_imu(s.imu_params)
     imu_log = None
     if all(k in cols for k in IMU_COUNT_TARGETS) or all(k in cols for k in IMU_SI_TARGETS):
         if all(k in cols for k in IMU_COUNT_TARGETS):
@@ -289,29 +290,27 @@ def main(argv: list[str] | None = None) -> int:
             ok = np.all(np.isfinite(si), axis=1)
             si, raw = si[ok], None
         imu_log = hwrun.ImuLog(np.rint(t[ok] * 1e9).astype(np.int64), si, raw, params,
-                               hwrun.nominal_T_BS(a.axis, a.mount_params))
+                               hwrun.nominal_T_BS(s.axis, s.mount_params))
     prof_columns = None
-    if a.profile is not None:
+    if s.profile is not None:
         from twin.sea.profile import build_profile
 
-        prof_columns = build_profile(a.profile, a.axis, a.profile_duration, a.seed).columns()
+        prof_columns = build_profile(s.profile, s.axis, s.profile_duration, s.seed).columns()
     steps = np.diff(t)
     meta = {
         "source": "hardware",
-        "axis": a.axis,
-        "profile": a.profile,
+        "axis": s.axis,
+        "profile": s.profile,
         # A third-party logger's clock, not the controller's cycles: twin.compare fits it (twin/runfolder/runs.py).
         "time_base": runs.TIME_BASE_FOREIGN,
-        "imported_from": {"file": str(a.log), "format": "mat" if isinstance(log, MatLog) else "csv",
-                          "mapping": mapping, "scale": scale, "zero_time": a.zero_time, "rows": n},
+        "imported_from": {"file": str(log_path), "format": "mat" if isinstance(log, MatLog) else "csv",
+                          "mapping": mapping, "scale": scale, "zero_time": s.zero_time, "rows": n},
         "trace_rate_hz": round(1.0 / float(np.median(steps)), 6),
         "time_span_s": [float(t[0]), float(t[-1])],
         "imu": {"samples": 0 if imu_log is None else len(imu_log.si), "counts": imu_log is not None and imu_log.raw is not None},
         **runs.provenance(),
     }
     trace = {k: v for k, v in cols.items() if k in TRACE_COLUMNS}
-    hwrun.write_hardware_run(a.out, meta, trace, prof_columns, imu_log=imu_log)
-    got = ", ".join(k for k in TRACE_COLUMNS if k in trace and k != "time_s")
-    print(f"wrote {a.out}  ({n} rows over {t[-1] - t[0]:.3f} s: {got or 'time only'}"
-          + (f"; {len(imu_log.si)} IMU samples" if imu_log is not None else "") + ")")
-    return 0
+    hwrun.write_hardware_run(s.out, meta, trace, prof_columns, imu_log=imu_log)
+    return Imported(Path(s.out), n, float(t[-1] - t[0]), tuple(k for k in TRACE_COLUMNS if k in trace and k != "time_s"),
+                    None if imu_log is None else len(imu_log.si))
