@@ -155,7 +155,7 @@ def test_dataset_ctrl_c_says_what_was_kept_and_the_same_command_goes_on(tmp_path
 # ---- item 7: one feasibility check for every profile --------------------------------------------
 
 def test_a_csv_profile_beyond_the_encoders_pi_is_refused_by_run_and_upload(in_tmp, capsys):
-    from twin.hardware.upload import main as upload
+    from twin.upload import main as upload
 
     (in_tmp / "far.csv").write_text("time_s,angle_rad\n0,0\n2,3.5\n4,3.5\n")
     refused(capsys, twin_run, ["--profile", "far.csv", "--out", "r"], "beyond the +-pi")
@@ -164,7 +164,7 @@ def test_a_csv_profile_beyond_the_encoders_pi_is_refused_by_run_and_upload(in_tm
 
 
 def test_upload_refuses_controller_settings_the_link_does_not_carry(in_tmp, capsys):
-    from twin.hardware.upload import main as upload
+    from twin.upload import main as upload
 
     handing_on = edited("controller", in_tmp, "hand_on_waits", "true")
     refused(capsys, upload, ["--port", "/dev/no-such-port", "--profile", "regular", "--controller-params", str(handing_on)],
@@ -177,7 +177,7 @@ def test_upload_refuses_controller_settings_the_link_does_not_carry(in_tmp, caps
 @pytest.mark.parametrize("key, value", [("hand_on_waits", "true"), ("friction_n_m", "0.002")])
 def test_upload_and_the_virtual_device_share_one_rule_for_controller_files(in_tmp, capsys, key, value):
     """Issue 29, item 6: they are the same device, so a controller file one refuses the other refuses, in the same words."""
-    from twin.hardware.upload import main as upload
+    from twin.upload import main as upload
     from twin.hardware.virtual_device import main as virtual_device
 
     path = str(edited("controller", in_tmp, key, value))
@@ -273,7 +273,7 @@ def test_blank_lines_do_not_shift_the_reported_line(in_tmp, capsys):
 def _seed_commands():
     from twin.hardware.capture import main as capture
     from twin.import_log import main as import_log
-    from twin.hardware.upload import main as upload
+    from twin.upload import main as upload
     from twin.hardware.virtual_device import main as virtual_device
 
     return {

@@ -20,7 +20,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.hardware import capture, upload, virtual_device
+from twin import upload
+from twin.hardware import capture, virtual_device
 
 from twin.hardware import linkstats
 

@@ -49,7 +49,8 @@ import pytest
 from twin import compare
 from twin.rig import plant
 from twin.sensor import imu_config
-from twin.hardware import capture, upload
+from twin import upload
+from twin.hardware import capture
 from twin.hardware import protocol as P
 from twin import run as twin_run
 from twin.cli import run_main

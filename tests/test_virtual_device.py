@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 
 from twin.runfolder import hwrun
-from twin.hardware import capture, link, upload, virtual_device
+from twin import upload
+from twin.hardware import capture, link, virtual_device
 from twin.hardware import protocol as P
 
 from _clock import drift_bound_ppm
