@@ -178,7 +178,7 @@ def test_upload_refuses_controller_settings_the_link_does_not_carry(in_tmp, caps
 def test_upload_and_the_virtual_device_share_one_rule_for_controller_files(in_tmp, capsys, key, value):
     """Issue 29, item 6: they are the same device, so a controller file one refuses the other refuses, in the same words."""
     from twin.upload import main as upload
-    from twin.hardware.virtual_device import main as virtual_device
+    from twin.virtual_device import main as virtual_device
 
     path = str(edited("controller", in_tmp, key, value))
     by_upload = refused(capsys, upload, ["--port", "/dev/no-such-port", "--profile", "regular", "--controller-params", path])
@@ -274,7 +274,7 @@ def _seed_commands():
     from twin.hardware.capture import main as capture
     from twin.import_log import main as import_log
     from twin.upload import main as upload
-    from twin.hardware.virtual_device import main as virtual_device
+    from twin.virtual_device import main as virtual_device
 
     return {
         "run": (twin_run, ["--out", "r"]),

@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import upload
+from twin import upload, virtual_device as virtual_device_command
 from twin.hardware import capture, virtual_device
 
 from twin.hardware import linkstats
@@ -77,9 +77,8 @@ def convert(raw: Path, out: Path, capsys) -> tuple[int, str, dict | None]:
 def real_capture(tmp_path_factory) -> Path:
     """The raw.cap of a 2 s capture from the virtual device (regular profile, START sent)."""
     root = tmp_path_factory.mktemp("real")
-    args = virtual_device.parse_args(["--speed", str(SPEED), "--quiet"])
-    virtual_device.check_args(args)
-    device = virtual_device.build_device(args)
+    parsed = virtual_device_command.parse_args(["--speed", str(SPEED), "--quiet"])
+    device = virtual_device.build_device(virtual_device_command.settings_of(parsed))
     thread = threading.Thread(target=device.run, daemon=True)
     thread.start()
     try:

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from twin.runfolder import hwrun
-from twin import upload
+from twin import upload, virtual_device as virtual_device_command
 from twin.hardware import capture, link, virtual_device
 from twin.hardware import protocol as P
 
@@ -76,9 +76,8 @@ class ThreadDevice(Device):
 
     def __init__(self, tmp_path: Path, *flags: str, speed: float = 4.0, name: str = "dev"):
         self.record = tmp_path / f"{name}_sent.csv"
-        args = virtual_device.parse_args(["--speed", str(speed), "--record", str(self.record), "--quiet", *flags])
-        virtual_device.check_args(args)
-        self.device = virtual_device.build_device(args)
+        parsed = virtual_device_command.parse_args(["--speed", str(speed), "--record", str(self.record), "--quiet", *flags])
+        self.device = virtual_device.build_device(virtual_device_command.settings_of(parsed))
         self.path = self.device.port.path
         self.thread = threading.Thread(target=self.device.run, daemon=True)
         self.thread.start()

@@ -1,8 +1,7 @@
 """The virtual device: the twin speaking the protocol on a pseudo-terminal, as the rig would over USB.
 
-    python -m twin.virtual_device                       # prints "virtual device on /dev/pts/N"
-    python -m twin.virtual_device --speed 4 --record sent.csv --drop-every 500
-    python -m twin.virtual_device --link /tmp/twin-device --unplug-after 5 --unplug-for 2   # capture --reconnect follows
+    device = build_device(DeviceSettings(speed=4, drop_every=500))   # python -m twin.virtual_device is its command
+    serve(device)
 
 It opens a pty, prints the path of its serial end (the host opens that path,
 or the --link symlink, like any serial port), and then behaves as the
@@ -50,11 +49,11 @@ only the IMU model runs, so a waiting device costs about 2 % of a core.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import os
 import select
 import signal
-import sys
 import time
 
 import numpy as np
@@ -66,7 +65,6 @@ from twin.rig.controller import CONTROL_RATE_HZ, load_controller
 from twin.hardware.device import Action, DeviceCore, check_link_controller
 from twin.rig.encoder import load_encoder
 from twin.errors import InputError
-from twin.cli import Parser, seed as seed_arg
 from twin.hardware.device_faults import FaultPlan, Record
 from twin.hardware.pty_port import PtyPort, check_link
 from twin.hardware.virtual_rig import TwinLoop
@@ -441,69 +439,70 @@ class VirtualDevice:
         self.port.close()
 
 
-# ---- command line ---------------------------------------------------------------------------------
+# ---- the device's settings -------------------------------------------------------------------------
 
-def parse_args(argv):
-    parser = Parser(description=__doc__.splitlines()[0])
-    parser.add_argument("--axis", default="pitch", help="pitch or roll (the IMU's mounting); default pitch")
-    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the encoder, IMU and fault draws (default 0)")
-    parser.add_argument("--speed", type=float, default=1.0, help="device seconds per wall second (default 1: real time)")
-    parser.add_argument("--telemetry-rate-hz", type=int, default=1000, help="power-on telemetry rate, dividing 10000 (default 1000)")
-    parser.add_argument("--capacity", type=int, default=16384, help="profile table capacity in points (default 16384)")
-    parser.add_argument("--link", default=None, help="also make this symlink to the serial end (e.g. /tmp/twin-device)")
-    parser.add_argument("--record", default=None, help="write every frame produced, with its fault, to this CSV")
-    parser.add_argument("--exit-after", type=float, default=None, help="stop after this many wall seconds")
-    for name in ("motor", "mount", "encoder", "controller", "imu"):
-        parser.add_argument(f"--{name}-params", default=None, help=f"{name} TOML (default assets/params/{name}.toml)")
-    parser.add_argument("--gains", default=None, help="gain table TOML (default assets/params/gains.toml)")
-    g = parser.add_argument_group("faults")
-    g.add_argument("--corrupt-every", type=int, default=0, help="corrupt one byte of every N-th frame")
-    g.add_argument("--corrupt-prob", type=float, default=0.0, help="corrupt each frame with this probability")
-    g.add_argument("--drop-every", type=int, default=0, help="drop every N-th frame")
-    g.add_argument("--drop-prob", type=float, default=0.0, help="drop each frame with this probability")
-    g.add_argument("--lose-commands-every", type=int, default=0, help="ignore every N-th command received")
-    g.add_argument("--disconnect-after", type=float, default=None, help="close the port this many device seconds after START")
-    g.add_argument("--unplug-after", type=float, default=None,
-                   help="unplug the USB link this many device seconds after START (the pty closed, the --link removed) ...")
-    g.add_argument("--unplug-for", type=float, default=2.0,
-                   help="... for this many device seconds, its frames lost, then replug on a new pty behind --link (default 2)")
-    g.add_argument("--clock-drift-ppm", type=float, default=0.0, help="device clock rate error against the host (positive: fast)")
-    g.add_argument("--time-offset", type=float, default=0.0, help="the tick counter jumps by this many seconds ...")
-    g.add_argument("--time-offset-at", type=float, default=1.0, help="... this many device seconds after START (default 1)")
-    parser.add_argument("--quiet", action="store_true", help="print only the port path")
-    return parser.parse_args(argv)
+@dataclasses.dataclass(frozen=True)
+class DeviceSettings:
+    """A virtual device's rig, link and faults (python -m twin.virtual_device's options), checked as it is made."""
+
+    axis: str = "pitch"
+    seed: int = 0  # of the encoder, IMU and fault draws
+    speed: float = 1.0  # device seconds per wall second
+    telemetry_rate_hz: int = 1000  # at power-on, dividing 10000
+    capacity: int = 16384  # profile table points
+    link: str | None = None  # a symlink to the serial end
+    record: str | None = None  # a CSV of every frame produced, with its fault
+    motor_params: str | None = None
+    mount_params: str | None = None
+    encoder_params: str | None = None
+    controller_params: str | None = None
+    imu_params: str | None = None
+    gains: str | None = None
+    corrupt_every: int = 0
+    corrupt_prob: float = 0.0
+    drop_every: int = 0
+    drop_prob: float = 0.0
+    lose_commands_every: int = 0
+    disconnect_after: float | None = None  # device seconds after START
+    unplug_after: float | None = None
+    unplug_for: float = 2.0
+    clock_drift_ppm: float = 0.0
+    time_offset: float = 0.0
+    time_offset_at: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speed) and 0 < self.speed <= 100):
+            raise InputError(f"--speed must lie in (0, 100], got {self.speed}")
+        if not 1 <= self.telemetry_rate_hz <= CONTROL_RATE_HZ or CONTROL_RATE_HZ % self.telemetry_rate_hz:
+            raise InputError(f"--telemetry-rate-hz must divide {CONTROL_RATE_HZ}, got {self.telemetry_rate_hz}")
+        if not 2 <= self.capacity <= 65535:
+            raise InputError(f"--capacity must lie in 2..65535 points, got {self.capacity}")
+        for name in ("corrupt_every", "drop_every", "lose_commands_every"):
+            if getattr(self, name) < 0:
+                raise InputError(f"--{name.replace('_', '-')} must not be negative")
+        for name in ("corrupt_prob", "drop_prob"):
+            if not 0 <= getattr(self, name) < 1:
+                raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1)")
+        if self.disconnect_after is not None and not self.disconnect_after >= 0:
+            raise InputError("--disconnect-after must be a non-negative number of seconds")
+        if self.unplug_after is not None and not (math.isfinite(self.unplug_after) and self.unplug_after >= 0):
+            raise InputError("--unplug-after must be a non-negative number of seconds")
+        if not (math.isfinite(self.unplug_for) and 0 < self.unplug_for <= 3600):  # an hour: longer is a rig switched off
+            raise InputError(f"--unplug-for must lie in (0, 3600] seconds, got {self.unplug_for}")
+        # The files, before anything is loaded or opened (PtyPort and Record check again as they make them).
+        if self.link:
+            check_link(self.link)
+        if self.record and os.path.lexists(self.record):
+            raise InputError(f"--record {self.record} exists: a record is a log, give a new file name")
+        if not abs(self.clock_drift_ppm) < 1e5:
+            raise InputError("--clock-drift-ppm must lie within +-1e5")
+        from twin.sea.ship import check_axis
+
+        check_axis(self.axis)
 
 
-def check_args(a) -> None:
-    if not (math.isfinite(a.speed) and 0 < a.speed <= 100):
-        raise InputError(f"--speed must lie in (0, 100], got {a.speed}")
-    if not 1 <= a.telemetry_rate_hz <= CONTROL_RATE_HZ or CONTROL_RATE_HZ % a.telemetry_rate_hz:
-        raise InputError(f"--telemetry-rate-hz must divide {CONTROL_RATE_HZ}, got {a.telemetry_rate_hz}")
-    if not 2 <= a.capacity <= 65535:
-        raise InputError(f"--capacity must lie in 2..65535 points, got {a.capacity}")
-    for name in ("corrupt_every", "drop_every", "lose_commands_every"):
-        if getattr(a, name) < 0:
-            raise InputError(f"--{name.replace('_', '-')} must not be negative")
-    for name in ("corrupt_prob", "drop_prob"):
-        if not 0 <= getattr(a, name) < 1:
-            raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1)")
-    if a.disconnect_after is not None and not a.disconnect_after >= 0:
-        raise InputError("--disconnect-after must be a non-negative number of seconds")
-    if a.unplug_after is not None and not (math.isfinite(a.unplug_after) and a.unplug_after >= 0):
-        raise InputError("--unplug-after must be a non-negative number of seconds")
-    if not (math.isfinite(a.unplug_for) and 0 < a.unplug_for <= 3600):  # an hour: longer is a rig switched off
-        raise InputError(f"--unplug-for must lie in (0, 3600] seconds, got {a.unplug_for}")
-    # The files, before anything is loaded or opened (PtyPort and Record check again as they make them).
-    if a.link:
-        check_link(a.link)
-    if a.record and os.path.lexists(a.record):
-        raise InputError(f"--record {a.record} exists: a record is a log, give a new file name")
-    if not abs(a.clock_drift_ppm) < 1e5:
-        raise InputError("--clock-drift-ppm must lie within +-1e5")
-
-
-def build_device(a, log=None) -> VirtualDevice:
-    """A VirtualDevice from parsed arguments (the TOML files loaded, the pty opened)."""
+def build_device(a: DeviceSettings, log=None) -> VirtualDevice:
+    """A VirtualDevice of these settings (the TOML files loaded, the pty opened)."""
     motor = plant.load_motor(a.motor_params)
     mount = plant.load_mount(a.mount_params)
     controller = load_controller(a.controller_params, a.gains, command_limit=plant.command_limit(motor),
@@ -528,22 +527,12 @@ def build_device(a, log=None) -> VirtualDevice:
     return VirtualDevice(core, loop, port, faults, record, speed=a.speed, log=log)
 
 
-def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
-    check_args(a)
-    from twin.sea.ship import check_axis
-
-    check_axis(a.axis)
-    log = (lambda msg: None) if a.quiet else (lambda msg: print(f"virtual device: {msg}", file=sys.stderr, flush=True))
-    device = build_device(a, log)
-    print(f"virtual device on {device.port.path}" + (f" (link {a.link})" if a.link else ""), flush=True)
+def serve(device: VirtualDevice, exit_after_s: float | None = None) -> None:
+    """Serve until SIGTERM, Ctrl-C or exit_after_s wall seconds, then close the device."""
     stop = lambda *_: setattr(device, "alive", False)  # noqa: E731
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     try:
-        device.run(a.exit_after)
+        device.run(exit_after_s)
     finally:
         device.close()
-    summary = ", ".join(f"{k} {v}" for k, v in sorted(device.counts.items())) or "no faults"
-    log(f"{device.frames_produced} frames produced; {summary}" + ("; disconnected" if device.disconnected else ""))
-    return 0
