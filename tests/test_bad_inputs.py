@@ -29,18 +29,13 @@ from twin.rig import fastloop
 from twin.csvread import read_columns
 from twin.sea.profile import read_user_profile
 from twin.cli import run_main
+import _census
+from _census import snapshot
 
 REPO = Path(__file__).resolve().parent.parent
 PARAMS = REPO / "assets" / "params"
 
 
-def snapshot(root: Path) -> dict[str, bytes | str]:
-    """Every file's bytes and every link's target under root."""
-    out: dict[str, bytes | str] = {}
-    for p in sorted(root.rglob("*")):
-        key = str(p.relative_to(root))
-        out[key] = os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else "<dir>"
-    return out
 
 
 def refused(capsys, main, argv: list[str], *expected: str) -> str:
@@ -497,23 +492,13 @@ def test_capture_of_a_port_streaming_noise_ends_by_itself_and_says_so(tmp_path):
     assert (tmp_path / "c" / "raw.cap").is_file()  # the bytes received are kept
 
 
-def _census_29():
-    sys.path.insert(0, str(REPO / "tools"))
-    try:
-        import bad_input_census
-    finally:
-        sys.path.pop(0)
-    return bad_input_census, [c for c in bad_input_census.cases(REPO) if c[0].startswith("29 ")]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("case", range(len(_census_29()[1])), ids=[c[0][3:] for c in _census_29()[1]])
+@pytest.mark.parametrize("case", _census.cases(29), ids=lambda c: c[0][3:])
 def test_every_bad_value_of_issue_29_is_refused_with_one_line(case):
     """Issue 29's census cases (tools/bad_input_census.py), each as a user meets it: the API's bad values give
     InputError's one line and exit 2, export refuses a run folder that is not whole, capture of noise ends."""
-    census, cases = _census_29()
-    name, setup, argv, expect, *say = cases[case]
-    assert census.outcome(REPO, setup, argv, expect, *say, limit_s=120) == ("refused" if expect == "refuse" else "done"), name
+    name, setup, argv, expect, *say = case
+    assert _census.census.outcome(REPO, setup, argv, expect, *say, limit_s=120) == ("refused" if expect == "refuse" else "done"), name
 
 
 # ---- issue 29, item 3: a run that leaves the rig's envelope ----------------------------------------

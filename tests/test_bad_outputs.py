@@ -10,27 +10,17 @@ tools/bad_input_census.py runs every command that writes against it.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import _census
+from _census import snapshot
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def snapshot(root: Path) -> dict[str, bytes | str]:
-    """Every file's bytes and every link's target under root (or root itself)."""
-    if root.is_symlink():
-        return {".": os.readlink(root)}
-    if root.is_file():
-        return {".": root.read_bytes()}
-    out: dict[str, bytes | str] = {}
-    for p in sorted(root.rglob("*")):
-        key = str(p.relative_to(root))
-        out[key] = os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else "<dir>"
-    return out
 
 
 def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
@@ -199,20 +189,10 @@ def test_a_rerun_onto_its_own_outputs_needs_no_flag(tmp_path):
     assert not [p.name for p in tmp_path.rglob(".*") if p.name != ".twin-manifest.json"]  # no lock or temporary left
 
 
-def _census_cases():
-    sys.path.insert(0, str(REPO / "tools"))
-    try:
-        import bad_input_census
-    finally:
-        sys.path.pop(0)
-    return bad_input_census, [c for c in bad_input_census.cases(REPO) if c[0].startswith("28 ")]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("case", range(len(_census_cases()[1])), ids=[c[0][3:] for c in _census_cases()[1]])
+@pytest.mark.parametrize("case", _census.cases(28), ids=lambda c: c[0][3:])
 def test_every_command_that_writes_leaves_the_users_files_as_they_were(case):
     """Issue 28's census cases (tools/bad_input_census.py): a place holding files named like the command's outputs
     plus one of the user's is left byte for byte; two copies racing for one new output: one writes, one is refused."""
-    census, cases = _census_cases()
-    name, setup, argv, *expect = cases[case]
-    assert census.outcome(REPO, setup, argv, *expect, limit_s=240) == "refused", name
+    name, setup, argv, *expect = case
+    assert _census.census.outcome(REPO, setup, argv, *expect, limit_s=240) == "refused", name

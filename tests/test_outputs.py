@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -18,18 +17,13 @@ from pathlib import Path
 
 import pytest
 
+from _census import snapshot
 from twin import output
 from twin.errors import InputError
 
 MANIFEST = ".twin-manifest.json"
 
 
-def snapshot(root: Path) -> dict[str, bytes | str]:
-    out: dict[str, bytes | str] = {}
-    for p in sorted(root.rglob("*")):
-        key = str(p.relative_to(root))
-        out[key] = os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else "<dir>"
-    return out
 
 
 def manifest(folder: Path) -> dict[str, str]:
@@ -224,3 +218,13 @@ def test_sigterm_ends_a_command_like_ctrl_c(tmp_path):
     assert p.returncode == 143
     assert err.strip().splitlines()[-1] == "terminated; nothing was written" and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_file_named_like_a_dead_writers_leftover_inside_a_folder_is_judged_not_removed(tmp_path):
+    """Inside a folder being judged, `.x.PID.tmp` of a process that is gone may be the user's: it is refused, kept."""
+    folder = tmp_path / "out"
+    folder.mkdir()
+    (folder / ".notes.999999999.draft.tmp").write_text("mine")
+    with pytest.raises(InputError, match="no .twin-manifest.json lists it"):
+        output.claim_folder(folder)
+    assert (folder / ".notes.999999999.draft.tmp").read_text() == "mine"

@@ -40,6 +40,11 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def snapshot(root: Path) -> dict[str, bytes | str]:
+    """Every file's bytes and every link's target under root (or root itself): what must stay as it was."""
+    if root.is_symlink():
+        return {".": os.readlink(root)}
+    if root.is_file():
+        return {".": root.read_bytes()}
     out: dict[str, bytes | str] = {}
     for p in sorted(root.rglob("*")):
         key = str(p.relative_to(root))

@@ -119,8 +119,12 @@ def _lock_owner(lock: Path) -> int:
     return int(text) if text.isdigit() else 0
 
 
-def _sweep(folder: Path) -> list[str]:
-    """Remove the leftovers of killed writers in `folder`; return the transient names of living ones."""
+def _busy(folder: Path) -> list[str]:
+    """The names in `folder` of living writers' locks and temporary outputs (this process's included).
+
+    Nothing is removed here: a dead writer's leftover inside a folder being judged is judged as any other file
+    (a name like ours may be the user's); beside an output, _remove_leftovers removes those of that output only.
+    """
     alive = []
     try:
         entries = list(os.scandir(folder))
@@ -131,16 +135,8 @@ def _sweep(folder: Path) -> list[str]:
         if kind is None:
             continue
         pid = _lock_owner(Path(e.path)) if kind[0] == "lock" else kind[1]
-        if kind[0] == "lock" and pid == 0:
-            continue  # not a lock of ours (or one being written this instant): judged as any other file
-        if pid == os.getpid() or _alive(pid):
+        if pid and (pid == os.getpid() or _alive(pid)):
             alive.append(e.name)
-            continue
-        if e.is_dir(follow_symlinks=False):
-            shutil.rmtree(e.path, ignore_errors=True)
-        else:
-            with contextlib.suppress(OSError):
-                os.unlink(e.path)
     return alive
 
 
@@ -150,7 +146,7 @@ def _unlisted(folder: Path) -> str | None:
     stack: list[tuple[Path, dict[str, str]]] = []
     for root, dirs, files in os.walk(folder):
         here = Path(root)
-        busy = _sweep(here)
+        busy = _busy(here)
         if busy:
             return f"{(here / busy[0]).relative_to(folder)}: another command is writing there"
         dirs.sort()

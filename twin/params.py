@@ -190,6 +190,16 @@ def require_positive(value: float, where: str) -> None:
         raise InputError(f"{where}: must be positive, got {value!r}")
 
 
+def require_phase(value: float, where: str) -> None:
+    """A phase [rad] (cogging, INL, feedforward): any angle has one in [-2 pi, 2 pi], so a value past it is a mistake."""
+    require_range(value, -2.0 * math.pi, 2.0 * math.pi, where, "a phase: every angle has one in [-2 pi, 2 pi]")
+
+
+def require_poles(value: float, where: str) -> None:
+    """Cogging periods per revolution (the motor's, its compensation's, the feedforward's)."""
+    require_range(value, 0, 10000, where, "periods per revolution: 264 for a 24N22P motor; 10000 is past any slot count")
+
+
 def require_range(value: float, lo: float, hi: float, where: str, origin: str, lo_open: bool = False) -> None:
     """Refuse a value outside [lo, hi] ((lo, hi] with lo_open), naming the origin of the bounds."""
     if (value <= lo if lo_open else value < lo) or value > hi:

@@ -71,12 +71,11 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import build, default_path, path_arg, read_toml, require_positive, require_range, validate
+from twin.params import (build, default_path, path_arg, read_toml, require_phase, require_poles, require_positive, require_range,
+                         validate)
 
 CONTROL_RATE_HZ = 10000  # paper, section V: the sequence controller runs at 10 kHz (the one place this rate is set)
 GAIN_POINTS_MAX = 256  # the compiled loop's gain arrays (twin/rig/_fastloop.c SC_MAX_GAIN_POINTS); the paper's table has 20
-PHASE_ORIGIN = "a phase: every angle has one in [-2 pi, 2 pi]"
-POLES_ORIGIN = "periods per revolution: 264 for a 24N22P motor; 10000 is past any slot count"
 # Assumption: bounds a decade or more either side of the shipped settings (controller.toml, gains.toml).
 CONTROLLER_BOUNDS = {  # name: (lowest, highest, origin, lowest excluded)
     "error_threshold_rad": (0.0, 0.5, "er_th (Alg. 1 line 4): the shipped 1 mrad, up to 500 times it", True),
@@ -84,8 +83,6 @@ CONTROLLER_BOUNDS = {  # name: (lowest, highest, origin, lowest excluded)
     "mu1": (0.0, 100.0, "Alg. 2's Kp tune factor: the shipped 1.0; 0 gives no control", True),
     "mu2": (0.0, 100.0, "Alg. 2's Ki tune factor: the shipped 1.0", False),
     "command_limit": (0.0, 5.2e4, "|mc|: the motor's supply_v / driver_gain_v_per_unit, at most 52 V / 1e-3 V (motor.toml's bounds)", True),
-    "cogging_ff_poles": (0.0, 10000.0, POLES_ORIGIN, False),
-    "cogging_ff_phase_rad": (-2.0 * math.pi, 2.0 * math.pi, PHASE_ORIGIN, False),
 }
 
 
@@ -122,6 +119,8 @@ class ControllerParams:
                              f"built for, got {self.control_period_s!r}")
         for name, (lo, hi, origin, lo_open) in CONTROLLER_BOUNDS.items():
             require_range(getattr(self, name), lo, hi, f"{where}: key '{name}'", origin, lo_open)
+        require_poles(self.cogging_ff_poles, f"{where}: key 'cogging_ff_poles'")
+        require_phase(self.cogging_ff_phase_rad, f"{where}: key 'cogging_ff_phase_rad'")
         for name, origin in (("step_period_s", "section V's 10 ms table step, up to 1 s"),
                              ("velocity_period_s", "section V's 1 ms velocity and gain update, up to 1 s")):
             value = getattr(self, name)
@@ -188,8 +187,8 @@ class Compensation:
         for name in ("friction_n_m", "cogging_n_m"):
             require_range(getattr(self, name), 0.0, 1.0, f"{where}: key '{name}'",
                           "assumption: up to twice the shipped motor's 0.44 N m stall torque")
-        require_range(self.cogging_poles, 0, 10000, f"{where}: key 'cogging_poles'", POLES_ORIGIN)
-        require_range(self.cogging_phase_rad, -2.0 * math.pi, 2.0 * math.pi, f"{where}: key 'cogging_phase_rad'", PHASE_ORIGIN)
+        require_poles(self.cogging_poles, f"{where}: key 'cogging_poles'")
+        require_phase(self.cogging_phase_rad, f"{where}: key 'cogging_phase_rad'")
         if self.cogging_n_m > 0 and self.cogging_poles == 0:
             raise InputError(f"{where}: key 'cogging_poles' must be >= 1 when cogging_n_m is not 0 "
                              "(0 would compensate nothing), got 0")

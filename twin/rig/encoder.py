@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.params import load, require_range, validate
+from twin.params import load, require_phase, require_range, validate
 
 TWO_PI = 2.0 * math.pi
 NOISE_BLOCK = 4096  # standard normals drawn per refill
@@ -59,8 +59,7 @@ class EncoderParams:
                       "the AS5048A datasheet's worst case is 0.06 deg = 1.05e-3 rad rms; 0.1 rad is 100 times it")
         require_range(self.inl_amplitude_rad, 0.0, 0.1, f"{where}: key 'inl_amplitude_rad'",
                       "the AS5048A datasheet's worst case is 0.8 deg = 1.4e-2 rad; 0.1 rad is 7 times it")
-        require_range(self.inl_phase_rad, -2.0 * math.pi, 2.0 * math.pi, f"{where}: key 'inl_phase_rad'",
-                      "a phase: every angle has one in [-2 pi, 2 pi]")
+        require_phase(self.inl_phase_rad, f"{where}: key 'inl_phase_rad'")
 
     @property
     def counts_per_rev(self) -> int:

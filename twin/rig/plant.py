@@ -31,10 +31,8 @@ import numpy as np
 
 from twin.errors import InputError
 from twin import shipped
-from twin.params import load, require_range, validate
+from twin.params import load, require_phase, require_poles, require_range, validate
 
-PHASE_BOUND_RAD = 2.0 * np.pi  # a phase: every angle has a representative in [-2 pi, 2 pi]
-PHASE_ORIGIN = "a phase: every angle has one in [-2 pi, 2 pi]"
 # Assumption: the bounds of a motor the twin can stand for, a decade or more either side of the GBM5108-120T's.
 MOTOR_BOUNDS = {  # name: (lowest, highest, origin)
     "resistance_ohm": (1e-3, 1e3, "assumption: a winding of milliohms (a drone motor) to 1 kohm; the GBM5108-120T has 12.6 ohm (datasheet)"),
@@ -44,8 +42,6 @@ MOTOR_BOUNDS = {  # name: (lowest, highest, origin)
     "supply_v": (0.0, 52.0, "the L6234 bridge's 52 V maximum supply (datasheet)"),
     "rotor_inertia_kg_m2": (1e-7, 1e-2, "assumption: the rig's 8.87e-5 kg m^2 (assets/simulator/README.md), 1/1000 to 100 times it"),
     "viscous_damping_n_m_s_rad": (0.0, 1.0, "assumption: 60 times the motor's own back-EMF damping K^2 / R = 0.017 N m s/rad"),
-    "cogging_poles": (0, 10000, "periods per revolution: 264 for a 24N22P motor; 10000 is past any slot count"),
-    "cogging_phase_rad": (-PHASE_BOUND_RAD, PHASE_BOUND_RAD, PHASE_ORIGIN),
 }
 
 # Paper, section V, eq. (16): the motor model identified on the rig from an
@@ -116,6 +112,8 @@ class MotorParams:
         """Refuse values out of range, naming where (file and table): MOTOR_BOUNDS, then the stall torque."""
         for name, (lo, hi, origin) in MOTOR_BOUNDS.items():
             require_range(getattr(self, name), lo, hi, f"{where}: key '{name}'", origin, lo_open=(name == "supply_v"))
+        require_poles(self.cogging_poles, f"{where}: key 'cogging_poles'")
+        require_phase(self.cogging_phase_rad, f"{where}: key 'cogging_phase_rad'")
         stall_n_m = self.torque_constant_n_m_a * self.supply_v / self.resistance_ohm
         for name in ("coulomb_friction_n_m", "cogging_amplitude_n_m"):
             require_range(getattr(self, name), 0.0, stall_n_m, f"{where}: key '{name}'",
