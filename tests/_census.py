@@ -2,20 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
+from _tools import REPO, load_tool
 
-REPO = Path(__file__).resolve().parent.parent
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("bad_input_census", REPO / "tools" / "bad_input_census.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-census = _load()  # the developer script, as a module
+census = load_tool("bad_input_census")  # the developer script, as a module
 snapshot = census.snapshot
 
 

@@ -5,18 +5,16 @@ the sampled loop run in time (Runge-Kutta on the continuous plant, the PI line
 by line) and the twin's own MuJoCo plant under the PI, each fitted with a sine.
 """
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _tools import load_tool
 from twin.errors import InputError
 from twin.rig import bandwidth, bandwidth_check, plant, tuning
 from twin.rig.controller import CONTROL_RATE_HZ, load_schedule
 
-REPO = Path(__file__).resolve().parent.parent
 TS_S = 1.0 / CONTROL_RATE_HZ
 CHECK_HZ = np.array([5.0, 20.0, 45.0, 100.0])  # below, at and above T's peak, and Fig. 9's 100 Hz
 
@@ -99,9 +97,7 @@ def test_a_class_typical_winding_cannot_be_eq16_alone_but_fits_the_sweep_with_a_
 
 
 def test_the_tool_refuses_a_users_file_before_any_work(tmp_path):
-    spec = importlib.util.spec_from_file_location("bandwidth_readings", REPO / "tools" / "bandwidth_readings.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("bandwidth_readings")
     mine = tmp_path / "bw.png"
     mine.write_bytes(b"not the project's")
     with pytest.raises(InputError):

@@ -22,12 +22,9 @@ def vectors():
 
 
 def test_vectors_file_is_current():
-    import importlib.util
+    from _tools import load_tool
 
-    spec = importlib.util.spec_from_file_location("protocol_vectors", Path(__file__).parent.parent / "tools" / "protocol_vectors.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert json.loads(VECTORS.read_text()) == mod.build(), "run python tools/protocol_vectors.py"
+    assert json.loads(VECTORS.read_text()) == load_tool("protocol_vectors").build(), "run python tools/protocol_vectors.py"
 
 
 def test_crc_is_ccitt_false(vectors):

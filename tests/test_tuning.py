@@ -6,26 +6,21 @@ here from eq. (16)'s coefficients, and stability from the closed loop's
 characteristic polynomial.
 """
 
-import importlib.util
 import tomllib
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
+from _tools import load_tool
 from twin.params import default_path
 from twin.rig import tuning
 from twin.rig.controller import load_controller, load_schedule
 
-REPO = Path(__file__).resolve().parent.parent
 B0, A1, A0 = 1.1975e6, 576.4353, 1.1053e5  # eq. (16): G(s) = B0 / (s^2 + A1 s + A0), command -> rad/s
 
 
 def _tune_gains():
-    spec = importlib.util.spec_from_file_location("tune_gains", REPO / "tools" / "tune_gains.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("tune_gains")
 
 
 def test_shipped_table_is_what_its_design_gives():

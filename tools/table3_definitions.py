@@ -1,9 +1,9 @@
 """Table III under each candidate reading, side by side, and the figure of the error over one wave cycle.
 
-    python tools/table3_definitions.py --out docs/table3_definitions.png [--repeats 10] [--friction-mnm F]
+    python tools/table3_definitions.py --out docs/table3_definitions.png [--repeats 10] [--friction-mnm F] [--cogging-mnm C]
 
 Runs each of the paper's four profiles `repeats` times on the shipped rig (or
-at friction F, as python -m twin.table3_fit does), computes MAE, MAXE and
+at friction F and cogging C, as python -m twin.table3_fit does), computes MAE, MAXE and
 RMSE under the eight readings of twin/validation/table3.py (true or encoder
 angle; interpolated or held reference; the ensemble average's metrics or
 the mean of each run's), prints them in Markdown beside the paper's with the
@@ -22,6 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from twin import output  # noqa: E402
 from twin.rig import plant  # noqa: E402
 from twin.validation import table3  # noqa: E402
 
@@ -33,12 +34,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="the figure (PNG)")
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--friction-mnm", type=float, default=None, help="Coulomb friction (default motor.toml's)")
+    p.add_argument("--cogging-mnm", type=float, default=None, help="cogging amplitude (default motor.toml's)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     a = p.parse_args(argv)
-    friction = plant.load_motor().coulomb_friction_n_m if a.friction_mnm is None else a.friction_mnm * 1e-3
+    output.claim_file(a.out)  # before any work: a file of the user's there is refused
+    motor = plant.load_motor()
+    friction = motor.coulomb_friction_n_m if a.friction_mnm is None else a.friction_mnm * 1e-3
+    cogging = motor.cogging_amplitude_n_m if a.cogging_mnm is None else a.cogging_mnm * 1e-3
     with ProcessPoolExecutor(a.workers) as pool:
-        runs = table3.ensemble_repeats(friction, table3.PROFILES, a.repeats, pool)
-    print(f"friction {friction * 1e3:.2f} mN m, {a.repeats} runs per profile\n")
+        runs = table3.ensemble_repeats(friction, table3.PROFILES, a.repeats, pool, cogging_n_m=cogging)
+    print(f"friction {friction * 1e3:.2f} mN m, cogging {cogging * 1e3:.2f} mN m, {a.repeats} runs per profile\n")
     print("| profile | reading | MAE | MAXE | RMSE | MAXE/MAE | RMSE/MAE |")
     print("|---|---|---|---|---|---|---|")
     for key in table3.PROFILES:
@@ -54,7 +59,8 @@ def main(argv: list[str] | None = None) -> int:
 
     pairs = [(x, r) for x in ("angle_rad", "encoder_rad") for r in ("interpolated", "held")]
     fig = plots.definitions_figure(runs[("regular", "pitch")], pairs, WINDOW_S,
-                                   f"Regular pitch, one wave cycle, friction {friction * 1e3:.2f} mN m: Table III's candidate readings")
+                                   f"Regular pitch, one wave cycle, friction {friction * 1e3:.2f}, cogging {cogging * 1e3:.2f} mN m: "
+                                   "Table III's candidate readings")
     plots.save(fig, a.out)
     print(f"\nwrote {a.out}")
     return 0

@@ -84,17 +84,19 @@ TWIN_READING = Definition("angle_rad", "interpolated", ensemble=True)
 READINGS = {"as-logged": TABLE_III, "true-interpolated": TWIN_READING}  # python -m twin.table3_fit --reading
 
 
-def _repeat(job) -> dict[str, np.ndarray]:
+def run_repeat(job) -> dict[str, np.ndarray]:
     """One repeat's trace rows: time, true and encoder angle, the interpolated and the held reference.
 
-    The same table (seed 0's) in every repeat, as on the rig; only the encoder's stream (from `seed`) varies.
+    The same table (seed 0's, or the job's sixth item's) in every repeat, as on the rig; only the encoder's stream
+    (from `seed`) varies.
     """
     from twin.sea.profile import TABLE_STEP_S, build_profile
 
-    wave, axis, seed, friction_n_m, cogging_n_m = job
+    wave, axis, seed, friction_n_m, cogging_n_m, *draw = job
+    table_seed = draw[0] if draw else 0  # the irregular table's phase draw (twin.validation.table3_draws varies it)
     d = Disturbance(friction_n_m, cogging_n_m, 0.0, ENCODER_NOISE_RAD)
-    trace, _ = closed_loop(Case(axis, wave, 0), d, encoder_seed=seed, trace_every=TRACE_EVERY)
-    prof = build_profile(wave, axis, None, 0)
+    trace, _ = closed_loop(Case(axis, wave, table_seed), d, encoder_seed=seed, trace_every=TRACE_EVERY)
+    prof = build_profile(wave, axis, None, table_seed)
     t = trace.column("time_s")
     return {"time_s": t, "angle_rad": trace.column("angle_rad"), "encoder_rad": trace.column("encoder_rad"),
             "interpolated": np.interp(t, prof.time_s, prof.angle_rad),
@@ -115,7 +117,7 @@ def ensemble_repeats(friction_n_m: float, profiles=PROFILES, repeats: int = 10, 
                      cogging_n_m: float = COGGING_N_M) -> dict[tuple[str, str], list[dict[str, np.ndarray]]]:
     """Each profile's `repeats` runs at this friction and cogging (the encoder noise's seed varying), their trace rows."""
     jobs = [(w, a, s, friction_n_m, cogging_n_m) for w, a in profiles for s in range(repeats)]
-    runs = list(pool.map(_repeat, jobs) if pool is not None else map(_repeat, jobs))
+    runs = list(pool.map(run_repeat, jobs) if pool is not None else map(run_repeat, jobs))
     return {key: runs[k * repeats:(k + 1) * repeats] for k, key in enumerate(profiles)}
 
 

@@ -424,3 +424,69 @@ def slip_figure(curves: list, title: str):
     ax.set_title(title)
     fig.tight_layout()
     return fig
+
+
+def phase_draws_figure(rows: dict, paper: dict, regular: dict, spectra: list, title: str):
+    """Table III's irregular rows over the phase draws (twin.validation.table3_draws), beside the paper's.
+
+    rows: axis -> one metrics dict per draw (draw 0 first, the twin's shipped table); paper: table3's
+    PAPER_TABLE_III; regular: {"twin": ..., "paper": ...} the regular rows' roll / pitch ratios per metric;
+    spectra: (label, draws x 2 array of roll / pitch mean and largest |rate|) per spectrum.
+    """
+    import numpy as np
+
+    metrics = ("mae_rad", "maxe_rad", "rmse_rad")
+    names = ("MAE", "MAXE", "RMSE")
+    colours = {"pitch": "tab:blue", "roll": "tab:orange"}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.3, 1.0, 1.2]})
+    ax = axes[0]
+    ax.axhspan(0.85, 1.15, color="0.9", label="within 15 % of the paper")
+    for i, m in enumerate(metrics):
+        for j, axis in enumerate(("pitch", "roll")):
+            x = 3 * i + j + np.linspace(-0.2, 0.2, len(rows[axis]))
+            v = np.array([r[m] for r in rows[axis]]) / paper[("irregular", axis)][m]
+            ax.plot(x, v, "o", ms=3.5, color=colours[axis], alpha=0.7, label=f"{axis}, one draw each" if i == 0 else None)
+            ax.plot(x[0], v[0], "o", ms=9, mfc="none", color="black", label="draw 0 (twin.paper's)" if i == j == 0 else None)
+    ax.axhline(1.0, color="black", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xticks([3 * i + 0.5 for i in range(3)], names)
+    ax.set_ylabel("twin / paper (irregular rows)")
+    ax.set_title("irregular rows, one phase draw per dot", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(True, axis="y", alpha=0.3)
+
+    ax = axes[1]
+    draws = [{m: r[m] / p[m] for m in metrics} for p, r in zip(rows["pitch"], rows["roll"])]
+    for i, m in enumerate(metrics):
+        x = i + np.linspace(-0.15, 0.15, len(draws))
+        ax.plot(x, [d[m] for d in draws], "o", ms=3.5, color="tab:green", alpha=0.7,
+                label="twin irregular, same phases on both" if i == 0 else None)
+        irr = paper[("irregular", "roll")][m] / paper[("irregular", "pitch")][m]
+        ax.plot([i - 0.3, i + 0.3], [irr] * 2, color="black", lw=2, label="paper irregular" if i == 0 else None)
+        ax.plot(i + 0.4, regular["twin"][m], "D", color="tab:purple", label="twin regular" if i == 0 else None)
+        ax.plot([i + 0.3, i + 0.5], [regular["paper"][m]] * 2, color="tab:purple", lw=2, ls=":",
+                label="paper regular" if i == 0 else None)
+    ax.set_xticks(range(3), names)
+    ax.set_ylabel("roll / pitch")
+    ax.set_title("roll's errors over pitch's", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left")
+    ax.grid(True, axis="y", alpha=0.3)
+
+    ax = axes[2]
+    for k, (label, r) in enumerate(spectra):
+        for j, (what, marker) in enumerate((("mean |rate|", "o"), ("largest |rate|", "s"))):
+            lo, mid, hi = np.percentile(r[:, j], [5, 50, 95])
+            ax.errorbar(k + 0.15 * (2 * j - 1), mid, yerr=[[mid - lo], [hi - mid]], fmt=marker, color=("tab:green", "tab:olive")[j],
+                        capsize=3, label=f"{what}: median, 5-95 % of draws" if k == 0 else None)
+    pm = paper[("irregular", "roll")]["mae_rad"] / paper[("irregular", "pitch")]["mae_rad"]
+    px = paper[("irregular", "roll")]["maxe_rad"] / paper[("irregular", "pitch")]["maxe_rad"]
+    ax.axhline(pm, color="black", lw=1.5, label=f"paper irregular MAE ratio {pm:.2f}")
+    ax.axhline(px, color="black", lw=1.5, ls="--", label=f"paper irregular MAXE ratio {px:.2f}")
+    ax.set_xticks(range(len(spectra)), [s[0] for s in spectra], fontsize=7, rotation=20)
+    ax.set_ylabel("roll / pitch of the profile's rate")
+    ax.set_title("the profiles alone, other spectra", fontsize=10)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return fig
