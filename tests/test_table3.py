@@ -48,3 +48,14 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "did not write" in err[0] and "non-negative" in err[1]
     assert (tmp_path / "mine.txt").read_text() == "keep" and not (tmp_path / "x").exists()
+
+
+def test_the_definitions_tool_refuses_a_users_file_before_any_work(tmp_path):
+    from _tools import load_tool
+    from twin.errors import InputError
+
+    mine = tmp_path / "definitions.png"
+    mine.write_bytes(b"not the project's")
+    with pytest.raises(InputError):
+        load_tool("table3_definitions").main(["--out", str(mine)])
+    assert mine.read_bytes() == b"not the project's"

@@ -14,7 +14,6 @@ III's definition").
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -23,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from twin import output  # noqa: E402
+from twin.cli import Parser, run_main  # noqa: E402
 from twin.rig import plant  # noqa: E402
 from twin.validation import table3  # noqa: E402
 
@@ -30,7 +30,7 @@ WINDOW_S = (6.0, 13.0)  # one cycle of the regular pitch motion (0.9 rad/s, eq. 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="tools/table3_definitions.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="the figure (PNG)")
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--friction-mnm", type=float, default=None, help="Coulomb friction (default motor.toml's)")
@@ -67,4 +67,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_main(main))
