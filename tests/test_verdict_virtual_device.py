@@ -3,7 +3,7 @@
 The "hardware" is the twin behind a real pty (tests/test_virtual_device.py's ThreadDevice) with a seed of its own
 (another encoder's noise, another MAX21100), as a second rig of the same model is: each of the six experiments
 of assets/params/compare.toml (the four Table III profiles, static, the sweep) is uploaded and captured for its
-20 s, one after the other (--preposition moves the rotor to each first point), and judged by python -m
+20 s on a device of its own, started from rest as a rig is at power-up, and judged by python -m
 twin.compare against a plain twin run of the same profile. With the limits calibrated from the twin's own
 spread, each verdict passes; every check that applies is judged (the noise densities on the static run only).
 """
@@ -31,14 +31,16 @@ DURATION_S = 20.0  # the limits' runs are 20 s (twin.compare_limits)
 def captured(tmp_path_factory):
     root = tmp_path_factory.mktemp("verdict_device")
     for axis, profiles in EXPERIMENTS.items():
-        dev = ThreadDevice(None, "--seed", str(DEVICE_SEED), "--axis", axis, speed=SPEED)
-        try:
-            for k, profile in enumerate(profiles):
+        for profile in profiles:
+            # A fresh device each: its capture is then the same bytes every time. Chained on one device with
+            # --preposition (tests/test_start_offset.py holds that), the state the rotor starts from depends on
+            # the wall-clock time the host takes between the hold and the start, and so does the verdict.
+            dev = ThreadDevice(None, "--seed", str(DEVICE_SEED), "--axis", axis, speed=SPEED)
+            try:
                 _upload_axis(dev.path, profile, axis)
-                _capture(dev.path, root / f"hw_{profile}_{axis}", profile, DURATION_S, "--axis", axis,
-                         *(["--preposition"] if k else []))
-        finally:
-            dev.stop()
+                _capture(dev.path, root / f"hw_{profile}_{axis}", profile, DURATION_S, "--axis", axis)
+            finally:
+                dev.stop()
         for profile in profiles:
             assert run_main(twin_run.main, ["--profile", profile, "--axis", axis, "--out", str(root / f"twin_{profile}_{axis}"),
                                             "--quiet"]) == 0
